@@ -1,0 +1,5 @@
+# Seconds: for tests and CI.
+name: smoke
+episodes: 1
+max_steps: 60
+render_size: 320

@@ -1,0 +1,58 @@
+"""Per-robot reward, eq. 13–14.
+
+Sign convention: the paper prints Δd = d_target^{t+1} − d_target^t, which would reward moving
+away from the goal. We use the intended progress term Δd = d^t − d^{t+1}, the *decrease* in
+distance to the goal, so approaching the goal earns 5·Δd > 0.
+
+When a terminal event and the goal coincide in one step, the collision wins (safety first), and
+between collisions the most severe one: human, then robot, then obstacle.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+GOAL = "goal"
+COLLISION_OBSTACLE = "collision_obstacle"
+COLLISION_HUMAN = "collision_human"
+COLLISION_ROBOT = "collision_robot"
+TIMEOUT = "timeout"
+EVENTS = (GOAL, COLLISION_OBSTACLE, COLLISION_HUMAN, COLLISION_ROBOT, TIMEOUT)
+COLLISIONS = (COLLISION_HUMAN, COLLISION_ROBOT, COLLISION_OBSTACLE)  # most severe first
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Constants of eq. 13–14 (paper values)."""
+
+    goal: float = 10.0
+    collision_obstacle: float = -10.0
+    collision_robot: float = -15.0
+    collision_human: float = -20.0
+    progress_scale: float = 5.0  # f
+    time_penalty: float = -0.1  # r_time
+    goal_radius: float = 0.5  # D_goal, metres
+
+
+def progress_reward(dist_before: float, dist_after: float, cfg: RewardConfig) -> float:
+    """Eq. 14: r_dis = f·Δd + r_time with Δd = d^t − d^{t+1} (positive when approaching)."""
+    return cfg.progress_scale * (dist_before - dist_after) + cfg.time_penalty
+
+
+def step_reward(
+    event: str | None, dist_before: float, dist_after: float, cfg: RewardConfig
+) -> float:
+    """Eq. 13 for one robot and one step.
+
+    `event` is the robot's terminal event of this step (None while running, `timeout` counts as
+    running: truncation is not a penalty in eq. 13).
+    """
+    if event == GOAL:
+        return cfg.goal
+    if event == COLLISION_OBSTACLE:
+        return cfg.collision_obstacle
+    if event == COLLISION_ROBOT:
+        return cfg.collision_robot
+    if event == COLLISION_HUMAN:
+        return cfg.collision_human
+    return progress_reward(dist_before, dist_after, cfg)

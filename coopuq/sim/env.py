@@ -1,0 +1,231 @@
+"""The PettingZoo ParallelEnv: three robots navigating among pedestrians.
+
+Observation of each robot (a gymnasium `Dict`):
+  scan (B,)             LiDAR ranges in metres, max_range where nothing is hit
+  pose (3,)             own world pose x, y, θ
+  velocity (2,)         own velocity in the robot frame (forward, left)
+  goal (2,)             goal position in the robot frame
+  neighbors (K, 3)      poses (x, y, Δθ) of up to K other robots within `comm_radius`, in the
+                        robot frame, nearest first, zero-padded
+  neighbor_mask (K,)    1 for a real neighbour, 0 for padding
+Action: desired velocity (vx, vy) in the robot frame, m/s; speeds above the limit are clipped to it
+(the direction is kept). `infos[agent]["event"]` is goal, collision_obstacle, collision_human,
+collision_robot, timeout, or None while running. A robot is done at its goal (< 0.5 m) or at a
+collision and then leaves the world; every robot still running is truncated at `max_steps` (40 s).
+"""
+
+from __future__ import annotations
+
+import functools
+from collections import OrderedDict
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from coopuq.geometry import relative_pose
+from coopuq.rl.reward import TIMEOUT, step_reward
+from coopuq.sim.navigation import NavGraph
+from coopuq.sim.robots import validate_actions
+from coopuq.sim.scenarios import EnvConfig, sample_scene
+from coopuq.sim.scene import Scene, as_scene, robot_names
+from coopuq.sim.world import World
+
+_GRAPH_CACHE: OrderedDict = OrderedDict()
+_GRAPH_CACHE_SIZE = 64
+
+
+def cached_graph(obstacles, width: float, height: float, clearance: float) -> NavGraph:
+    """Visibility graphs are costly to build and layouts repeat: keep the recent ones.
+
+    Clearances are rounded up to 5 cm so pedestrians of similar size share one graph.
+    """
+    clearance = float(np.ceil(clearance * 20 - 1e-9) / 20)
+    key = (width, height, clearance, b"".join(np.ascontiguousarray(o).tobytes() for o in obstacles))
+    graph = _GRAPH_CACHE.get(key)
+    if graph is None:
+        graph = NavGraph(obstacles, width, height, clearance)
+        _GRAPH_CACHE[key] = graph
+        if len(_GRAPH_CACHE) > _GRAPH_CACHE_SIZE:
+            _GRAPH_CACHE.popitem(last=False)
+    else:
+        _GRAPH_CACHE.move_to_end(key)
+    return graph
+
+
+class CoopNavEnv(ParallelEnv):
+    metadata = {
+        "name": "coopuq_nav_v0",
+        "render_modes": ["rgb_array"],
+        "render_fps": 10,
+        "is_parallelizable": True,
+    }
+
+    def __init__(self, config: EnvConfig, render_mode: str | None = None, seed: int | None = None):
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.config, self.render_mode = config, render_mode
+        self.possible_agents = robot_names(config.num_robots)
+        self.agents: list[str] = []
+        self._seed = seed
+        self._rng = np.random.default_rng(seed)
+        self.world: World | None = None
+
+    # -- spaces -----------------------------------------------------------------------------
+    @functools.cache  # noqa: B019 - one env, a handful of agents
+    def observation_space(self, agent: str) -> spaces.Dict:
+        c, k = self.config, self.config.max_neighbors
+        inf = np.float32(np.inf)
+        return spaces.Dict(
+            {
+                "scan": spaces.Box(0.0, c.max_range, (c.num_beams,), np.float32),
+                "pose": spaces.Box(-inf, inf, (3,), np.float32),
+                "velocity": spaces.Box(-inf, inf, (2,), np.float32),
+                "goal": spaces.Box(-inf, inf, (2,), np.float32),
+                "neighbors": spaces.Box(-inf, inf, (k, 3), np.float32),
+                "neighbor_mask": spaces.MultiBinary(k),
+            }
+        )
+
+    @functools.cache  # noqa: B019
+    def action_space(self, agent: str) -> spaces.Box:
+        v = self.config.robot.max_speed
+        return spaces.Box(-v, v, (2,), np.float32)
+
+    # -- episode ----------------------------------------------------------------------------
+    def _graph_for(self, scene: Scene):
+        return lambda clearance: cached_graph(scene.obstacles, scene.width, scene.height, clearance)
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        options = options or {}
+        if options.get("scene") is not None:
+            scene = as_scene(options["scene"], robot_radius=self.config.robot.radius)
+            if scene.num_robots != self.config.num_robots:
+                raise ValueError(
+                    f"scene has {scene.num_robots} robots but the environment was "
+                    f"made for num_robots={self.config.num_robots}"
+                )
+        else:
+            scene = sample_scene(
+                self.config,
+                self._rng,
+                lambda layout, c: cached_graph(layout.obstacles, layout.width, layout.height, c),
+            )
+        self.scene = scene
+        self.world = World(scene, self.config, self._rng, self._graph_for(scene))
+        self.agents = list(self.possible_agents)
+        every = self._observe_all()
+        obs = {a: every[i] for i, a in enumerate(self.possible_agents)}
+        dist = self.world.distances_to_goal()
+        infos = {a: self._info(None, dist[i]) for i, a in enumerate(self.possible_agents)}
+        return obs, infos
+
+    def step(self, actions: dict):
+        if self.world is None:
+            raise RuntimeError("call reset() before step()")
+        running = list(self.agents)
+        if not running:
+            raise RuntimeError("the episode is over; call reset()")
+        index = {a: i for i, a in enumerate(self.possible_agents)}
+        act = np.zeros((len(self.possible_agents), 2))
+        act[[index[a] for a in running]] = validate_actions(actions, running)
+        before = self.world.distances_to_goal()
+        events = self.world.step(act)
+        after = self.world.distances_to_goal()
+        timeout = self.world.steps >= self.config.max_steps
+        obs, rewards, terms, truncs, infos = {}, {}, {}, {}, {}
+        every = self._observe_all()
+        for a in running:
+            i = index[a]
+            obs[a] = every[i]
+            rewards[a] = float(step_reward(events[i], before[i], after[i], self.config.reward))
+            terms[a] = events[i] is not None
+            truncs[a] = timeout and not terms[a]
+            if truncs[a]:
+                self.world.events[i] = TIMEOUT
+                self.world.active[i] = False
+            event = events[i] if terms[a] else (TIMEOUT if truncs[a] else None)
+            infos[a] = self._info(event, after[i])
+        self.agents = [a for a in running if not (terms[a] or truncs[a])]
+        return obs, rewards, terms, truncs, infos
+
+    # -- observations -------------------------------------------------------------------------
+    def _observe_all(self) -> list[dict]:
+        """Every robot's observation at once (vectorised over robots)."""
+        w, c = self.world, self.config
+        n, k = len(w.active), c.max_neighbors
+        pose = w.robot_pose
+        cos, sin = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+        vel = np.stack(
+            [
+                cos * w.robot_vel[:, 0] + sin * w.robot_vel[:, 1],
+                -sin * w.robot_vel[:, 0] + cos * w.robot_vel[:, 1],
+            ],
+            axis=-1,
+        )
+        dg = w.robot_goal - pose[:, :2]
+        goal = np.stack([cos * dg[:, 0] + sin * dg[:, 1], -sin * dg[:, 0] + cos * dg[:, 1]], -1)
+        rel = relative_pose(pose[None, :, :], pose[:, None, :])  # (N, N, 3): j in i's frame
+        dist = np.hypot(rel[..., 0], rel[..., 1])
+        visible = w.active[None, :] & ~np.eye(n, dtype=bool) & (dist <= c.comm_radius)
+        dist = np.where(visible, dist, np.inf)
+        order = np.argsort(dist, axis=1, kind="stable")[:, :k]
+        neighbors = np.zeros((n, k, 3), np.float32)
+        mask = np.zeros((n, k), np.int8)
+        if k and n > 1:
+            kk = order.shape[1]
+            picked = np.take_along_axis(visible, order, axis=1)
+            neighbors[:, :kk] = (
+                np.take_along_axis(rel, order[..., None], axis=1) * picked[..., None]
+            )
+            mask[:, :kk] = picked
+        pose32, vel32, goal32 = (
+            pose.astype(np.float32),
+            vel.astype(np.float32),
+            goal.astype(np.float32),
+        )
+        return [
+            {
+                "scan": w.scans[i],
+                "pose": pose32[i],
+                "velocity": vel32[i],
+                "goal": goal32[i],
+                "neighbors": neighbors[i],
+                "neighbor_mask": mask[i],
+            }
+            for i in range(n)
+        ]
+
+    def _info(self, event: str | None, distance_to_goal: float) -> dict:
+        return {
+            "event": event,
+            "distance_to_goal": float(distance_to_goal),
+            "time": self.world.time,
+        }
+
+    # -- snapshots and rendering ----------------------------------------------------------------
+    def world_state(self) -> dict:
+        if self.world is None:
+            raise RuntimeError("call reset() before world_state()")
+        return self.world.state(self.possible_agents)
+
+    def render(self):
+        if self.render_mode is None:
+            return None
+        from coopuq.sim.render import render_frame
+
+        return render_frame(self.world_state())
+
+    def close(self) -> None:
+        self.world = None
+
+
+def parallel_env(
+    scenario: str = "train", seed: int | None = None, render_mode: str | None = None, **overrides
+) -> CoopNavEnv:
+    """A PettingZoo ParallelEnv for `scenario` (conf/scenario/*.yaml) with EnvConfig overrides."""
+    from coopuq.sim.scenarios import load_scenario
+
+    return CoopNavEnv(load_scenario(scenario, **overrides), render_mode=render_mode, seed=seed)

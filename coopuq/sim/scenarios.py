@@ -1,0 +1,177 @@
+"""Scenarios (§V-A of the paper) and the environment configuration they fill in.
+
+A scenario is a YAML file `conf/scenario/<name>.yaml` whose keys are `EnvConfig` fields; the same
+files form Hydra's `scenario` group, so the CLI and `coopuq.sim.parallel_env` agree.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+import yaml
+
+from coopuq.paths import config_dir
+from coopuq.rl.reward import RewardConfig
+from coopuq.sim.layouts import Layout, generate_layout, training_layout
+from coopuq.sim.navigation import NavGraph
+from coopuq.sim.robots import RobotConfig
+from coopuq.sim.scene import PedestrianSpec, Scene, validate_scene
+
+GENERATED = "generated"  # the layout name that asks for a fresh unseen layout per episode
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Everything the simulator needs; scenario files override a subset."""
+
+    scenario: str = "train"
+    layouts: tuple[str, ...] = ("office", "corner", "hall")
+    num_robots: int = 3
+    num_pedestrians: tuple[int, int] = (5, 10)  # inclusive range
+    pedestrian_radius: tuple[float, float] = (0.3, 0.4)
+    pedestrian_speed: tuple[float, float] = (0.8, 1.5)  # per-pedestrian maximum speed
+    goal_interval: tuple[float, float] = (3.0, 5.0)  # seconds between pedestrian goal changes
+    robot_goal_distance: tuple[float, float] = (4.0, 14.0)
+    dt: float = 0.1
+    max_steps: int = 400  # 40 s
+    num_beams: int = 720
+    max_range: float = 7.0
+    comm_radius: float = 7.0
+    max_neighbors: int = 2
+    goal_radius: float = 0.5
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+
+    @classmethod
+    def from_dict(cls, data: Mapping) -> EnvConfig:
+        """Build from plain data; unknown keys raise ValueError naming them."""
+        names = {f.name: f for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - set(names))
+        if unknown:
+            raise ValueError(f"unknown environment option(s) {unknown}; valid: {sorted(names)}")
+        kwargs = {}
+        for key, value in data.items():
+            if key == "robot":
+                value = value if isinstance(value, RobotConfig) else RobotConfig(**dict(value))
+            elif key == "reward":
+                value = value if isinstance(value, RewardConfig) else RewardConfig(**dict(value))
+            elif isinstance(value, list):
+                value = tuple(value)
+            kwargs[key] = value
+        return cls(**kwargs).validated()
+
+    def validated(self) -> EnvConfig:
+        for name in (
+            "num_pedestrians",
+            "pedestrian_radius",
+            "pedestrian_speed",
+            "goal_interval",
+            "robot_goal_distance",
+        ):
+            lo, hi = getattr(self, name)
+            if lo > hi or lo < 0:
+                raise ValueError(
+                    f"{name} must be a range [low, high] with 0 <= low <= high, got {[lo, hi]}"
+                )
+        if self.num_robots < 1 or self.num_beams < 1 or self.max_steps < 1:
+            raise ValueError("num_robots, num_beams and max_steps must be positive")
+        if not self.layouts:
+            raise ValueError("layouts must name at least one layout")
+        return self
+
+
+def load_scenario(name: str, **overrides) -> EnvConfig:
+    """EnvConfig from `conf/scenario/<name>.yaml` with keyword overrides on top."""
+    path = config_dir() / "scenario" / f"{name}.yaml"
+    if not path.is_file():
+        known = sorted(p.stem for p in path.parent.glob("*.yaml"))
+        raise ValueError(f"unknown scenario {name!r}; known scenarios: {known}")
+    data = yaml.safe_load(path.read_text()) or {}
+    data.setdefault("scenario", name)
+    return EnvConfig.from_dict({**data, **overrides})
+
+
+def pick_layout(cfg: EnvConfig, rng: np.random.Generator) -> Layout:
+    name = cfg.layouts[int(rng.integers(len(cfg.layouts)))]
+    if name == GENERATED:
+        return generate_layout(rng)
+    return training_layout(name)
+
+
+def _spread_points(
+    graph: NavGraph, rng: np.random.Generator, n: int, min_gap: float, avoid: np.ndarray
+) -> np.ndarray:
+    """n free points at least `min_gap` from each other and from `avoid` (A, 2)."""
+    points = list(avoid)
+    out = []
+    for _ in range(200 * max(n, 1)):
+        if len(out) == n:
+            break
+        p = graph.sample_free(rng, 1)[0]
+        if all(np.hypot(*(p - q)) >= min_gap for q in points):
+            points.append(p)
+            out.append(p)
+    if len(out) < n:
+        raise RuntimeError(f"could not place {n} agents {min_gap} m apart in this layout")
+    return np.array(out).reshape(n, 2)
+
+
+def _robot_goals(
+    graph: NavGraph, rng: np.random.Generator, starts: np.ndarray, cfg: EnvConfig
+) -> np.ndarray:
+    lo, hi = cfg.robot_goal_distance
+    goals: list[np.ndarray] = []
+    for s in starts:
+        for attempt in range(2000):
+            g = graph.sample_free(rng, 1)[0]
+            d = np.hypot(*(g - s))
+            far_enough = lo * (0.5 if attempt > 1000 else 1.0) <= d <= hi
+            if far_enough and all(np.hypot(*(g - q)) >= 1.0 for q in goals):
+                goals.append(g)
+                break
+        else:
+            raise RuntimeError("could not place robot goals for this layout")
+    return np.array(goals)
+
+
+def sample_scene(cfg: EnvConfig, rng: np.random.Generator, graphs=None) -> Scene:
+    """A random scene for scenario `cfg`: layout, robot starts/goals, pedestrians.
+
+    `graphs(layout, clearance) -> NavGraph` may supply cached planning graphs.
+    """
+    layout = pick_layout(cfg, rng)
+
+    def graph(clearance: float) -> NavGraph:
+        if graphs is not None:
+            return graphs(layout, clearance)
+        return NavGraph(layout.obstacles, layout.width, layout.height, clearance)
+
+    robot_graph = graph(cfg.robot.radius + 0.3)
+    starts = _spread_points(robot_graph, rng, cfg.num_robots, 1.0, np.zeros((0, 2)))
+    goals = _robot_goals(robot_graph, rng, starts, cfg)
+    headings = rng.uniform(-np.pi, np.pi, cfg.num_robots)
+    n_peds = int(rng.integers(cfg.num_pedestrians[0], cfg.num_pedestrians[1] + 1))
+    radii = rng.uniform(*cfg.pedestrian_radius, n_peds)
+    speeds = rng.uniform(*cfg.pedestrian_speed, n_peds)
+    ped_graph = graph(cfg.pedestrian_radius[1])
+    # 1 m apart from each other and from the robots, so nobody collides at t = 0
+    ped_starts = _spread_points(ped_graph, rng, n_peds, 1.0, starts)
+    peds = tuple(
+        PedestrianSpec(start=p, radius=float(r), speed=float(v))
+        for p, r, v in zip(ped_starts, radii, speeds, strict=True)
+    )
+    return validate_scene(
+        Scene(
+            width=layout.width,
+            height=layout.height,
+            obstacles=layout.obstacles,
+            robot_starts=np.column_stack([starts, headings]),
+            robot_goals=goals,
+            pedestrians=peds,
+            layout=layout.name,
+            robot_radius=cfg.robot.radius,
+        )
+    )

@@ -1,0 +1,256 @@
+"""The physical world: pymunk bodies and contacts, robots and pedestrians stepped together.
+
+Pedestrians are dynamic pymunk bodies whose velocity ORCA sets each step; their contacts with
+walls, obstacles and each other are resolved physically, so they never walk through obstacles.
+Robots are dynamic bodies whose contacts are detected but not resolved (`process_collision =
+False`): a robot's motion is exactly its controller's, pedestrians are never pushed by robots
+(robots are invisible to them), and the first contact ends the robot's episode. A robot that is
+done (goal or collision) leaves the world.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import pymunk
+import pymunk.batch as batch
+
+from coopuq.rl.reward import COLLISION_HUMAN, COLLISION_OBSTACLE, COLLISION_ROBOT, COLLISIONS, GOAL
+from coopuq.sim.lidar import beam_angles, polygon_segments, raycast, rectangle_segments
+from coopuq.sim.navigation import NavGraph
+from coopuq.sim.pedestrians import Crowd
+from coopuq.sim.robots import command_to_world, track_velocity, turn_heading
+from coopuq.sim.scenarios import EnvConfig
+from coopuq.sim.scene import Scene
+
+STATIC, ROBOT, HUMAN = 1, 2, 3
+HUMAN_MASS = 70.0
+ROBOT_MASS = 20.0
+
+
+class World:
+    """One episode's physical state. `step` advances it by dt."""
+
+    def __init__(
+        self,
+        scene: Scene,
+        cfg: EnvConfig,
+        rng: np.random.Generator,
+        graph_for: Callable[[float], NavGraph],
+    ):
+        self.scene, self.cfg = scene, cfg
+        self.time, self.steps = 0.0, 0
+        self.space = pymunk.Space()
+        self.space.gravity = (0.0, 0.0)
+        self._add_statics(scene)
+        n = scene.num_robots
+        self.robot_pose = scene.robot_starts.astype(np.float64).copy()
+        self.robot_vel = np.zeros((n, 2))
+        self.robot_goal = scene.robot_goals.astype(np.float64).copy()
+        self.active = np.ones(n, dtype=bool)
+        self.events: list[str | None] = [None] * n
+        self._contacts: list[set[str]] = [set() for _ in range(n)]
+        self._robot_bodies = [
+            self._add_disk(p[:2], cfg.robot.radius, ROBOT_MASS, ROBOT, i)
+            for i, p in enumerate(self.robot_pose)
+        ]
+        self.crowd = Crowd(
+            scene.pedestrians,
+            scene.obstacles,
+            scene.width,
+            scene.height,
+            cfg.goal_interval,
+            rng,
+            graph_for,
+            cfg.dt,
+        )
+        self._human_bodies = [
+            self._add_disk(p, r, HUMAN_MASS, HUMAN, i)
+            for i, (p, r) in enumerate(zip(self.crowd.position, self.crowd.radius, strict=True))
+        ]
+        self._install_handlers()
+        self._index_records()
+        self.legs = self.crowd.legs() if len(self.crowd) else np.zeros((0, 2, 3))
+        self.segments = (
+            np.concatenate(
+                [rectangle_segments(scene.width, scene.height), polygon_segments(scene.obstacles)]
+            )
+            if scene.obstacles
+            else rectangle_segments(scene.width, scene.height)
+        )
+        self.beam_angles = beam_angles(cfg.num_beams)
+        self.scans = self.scan()
+
+    # -- construction -----------------------------------------------------------------------
+    def _add_statics(self, scene: Scene) -> None:
+        w, h = scene.width, scene.height
+        corners = [(0, 0), (w, 0), (w, h), (0, h)]
+        shapes = [
+            pymunk.Segment(self.space.static_body, corners[k], corners[(k + 1) % 4], 0.01)
+            for k in range(4)
+        ]
+        shapes += [
+            pymunk.Poly(self.space.static_body, [tuple(v) for v in o]) for o in scene.obstacles
+        ]
+        for s in shapes:
+            s.collision_type = STATIC
+            s.friction = 0.0
+        self.space.add(*shapes)
+
+    def _add_disk(self, xy, radius: float, mass: float, kind: int, index: int) -> pymunk.Body:
+        body = pymunk.Body(mass, float("inf"))
+        body.position = (float(xy[0]), float(xy[1]))
+        shape = pymunk.Circle(body, float(radius))
+        shape.collision_type, shape.friction = kind, 0.0
+        shape.index = index  # which robot / pedestrian this shape is
+        self.space.add(body, shape)
+        return body
+
+    def _index_records(self) -> None:
+        """Map pymunk's native body order to robot and pedestrian indices (for batch I/O)."""
+        buf = batch.Buffer()
+        batch.get_space_bodies(self.space, batch.BodyFields.BODY_ID, buf)
+        ids = np.frombuffer(buf.int_buf(), dtype=np.int64)
+        robot = {b.id: i for i, b in enumerate(self._robot_bodies)}
+        human = {b.id: i for i, b in enumerate(self._human_bodies)}
+        self._robot_rec = np.array([k for k, b in enumerate(ids) if b in robot], dtype=np.int64)
+        self._robot_idx = np.array([robot[b] for b in ids if b in robot], dtype=np.int64)
+        self._human_rec = np.array([k for k, b in enumerate(ids) if b in human], dtype=np.int64)
+        self._human_idx = np.array([human[b] for b in ids if b in human], dtype=np.int64)
+        self._records = len(ids)
+
+    def _install_handlers(self) -> None:
+        def touch(kind_of_other: str) -> Callable:
+            def begin(arbiter: pymunk.Arbiter, space, data) -> None:
+                arbiter.process_collision = False
+                a, b = arbiter.shapes
+                for shape, other in ((a, b), (b, a)):
+                    if shape.collision_type == ROBOT:
+                        kind = COLLISION_ROBOT if other.collision_type == ROBOT else kind_of_other
+                        self._contacts[shape.index].add(kind)
+
+            return begin
+
+        self.space.on_collision(ROBOT, STATIC, begin=touch(COLLISION_OBSTACLE))
+        self.space.on_collision(ROBOT, HUMAN, begin=touch(COLLISION_HUMAN))
+        self.space.on_collision(ROBOT, ROBOT, begin=touch(COLLISION_ROBOT))
+
+    # -- stepping ---------------------------------------------------------------------------
+    def distances_to_goal(self) -> np.ndarray:
+        d = self.robot_goal - self.robot_pose[:, :2]
+        return np.hypot(d[:, 0], d[:, 1])
+
+    def step(self, actions: np.ndarray) -> list[str | None]:
+        """Advance by dt with robot-frame actions (N, 2) (rows of inactive robots are ignored).
+
+        Returns the events of this step per robot: a terminal event, or None.
+        """
+        cfg, dt = self.cfg, self.cfg.dt
+        desired = command_to_world(actions, self.robot_pose[:, 2], cfg.robot.max_speed)
+        self.robot_vel = np.where(
+            self.active[:, None],
+            track_velocity(self.robot_vel, desired, cfg.robot.max_accel, dt),
+            0.0,
+        )
+        human_vel = self.crowd.plan(self.time)
+        velocities = np.zeros((self._records, 2))
+        velocities[self._robot_rec] = self.robot_vel[self._robot_idx]
+        velocities[self._human_rec] = human_vel[self._human_idx]
+        buf = batch.Buffer()
+        buf.set_float_buf(velocities.tobytes())
+        batch.set_space_bodies(self.space, batch.BodyFields.VELOCITY, buf)
+        self.space.step(dt)
+        self.time = round(self.time + dt, 10)
+        self.steps += 1
+        self._read_back(dt)
+        return self._classify()
+
+    def _read_back(self, dt: float) -> None:
+        buf = batch.Buffer()
+        batch.get_space_bodies(
+            self.space, batch.BodyFields.POSITION | batch.BodyFields.VELOCITY, buf
+        )
+        rec = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, 4)
+        self.robot_pose[self._robot_idx, :2] = rec[self._robot_rec, :2]
+        self.robot_pose[:, 2] = np.where(
+            self.active,
+            turn_heading(self.robot_pose[:, 2], self.robot_vel, self.cfg.robot, dt),
+            self.robot_pose[:, 2],
+        )
+        if len(self.crowd):
+            order = np.argsort(self._human_idx)
+            humans = rec[self._human_rec[order]]
+            self.crowd.sync(humans[:, :2], humans[:, 2:])
+            self.legs = self.crowd.legs()
+
+    def _classify(self) -> list[str | None]:
+        """Terminal events of this step; done robots leave the world after the scan."""
+        events: list[str | None] = [None] * len(self.active)
+        at_goal = self.distances_to_goal() < self.cfg.goal_radius
+        for i in np.flatnonzero(self.active):
+            hit = [kind for kind in COLLISIONS if kind in self._contacts[i]]
+            if hit:
+                events[i] = hit[0]
+            elif at_goal[i]:
+                events[i] = GOAL
+            self._contacts[i].clear()
+        self.scans = self.scan()
+        for i, e in enumerate(events):
+            if e is not None:
+                self.events[i] = e
+                self.active[i] = False
+                self.robot_vel[i] = 0.0
+                body = self._robot_bodies[i]
+                self.space.remove(body, *body.shapes)
+        if any(e is not None for e in events):
+            self._index_records()
+        return events
+
+    # -- sensing and snapshots --------------------------------------------------------------
+    def circles(self) -> np.ndarray:
+        """(C, 3) what the LiDAR sees besides walls and obstacles: legs and active robots."""
+        legs = self.legs.reshape(-1, 3)
+        idx = np.flatnonzero(self.active)
+        robots = np.column_stack(
+            [self.robot_pose[idx, :2], np.full(len(idx), self.cfg.robot.radius)]
+        )
+        return np.concatenate([legs, robots])
+
+    def scan(self) -> np.ndarray:
+        """(N, B) float32 ranges of every robot (its own disk contains the origin: unseen)."""
+        angles = self.robot_pose[:, 2:3] + self.beam_angles[None, :]
+        return raycast(
+            self.robot_pose[:, :2], angles, self.segments, self.circles(), self.cfg.max_range
+        )
+
+    def state(self, names: list[str]) -> dict:
+        """The plain snapshot described in docs/world_state.md."""
+        crowd = self.crowd
+        return {
+            "time": self.time,
+            "step": self.steps,
+            "arena": {"width": self.scene.width, "height": self.scene.height},
+            "obstacles": [o.copy() for o in self.scene.obstacles],
+            "robots": {
+                "names": list(names),
+                "pose": self.robot_pose.copy(),
+                "velocity": self.robot_vel.copy(),
+                "radius": np.full(len(self.active), self.cfg.robot.radius),
+                "goal": self.robot_goal.copy(),
+                "active": self.active.copy(),
+                "event": list(self.events),
+            },
+            "humans": {
+                "position": crowd.position.copy(),
+                "velocity": crowd.velocity.copy(),
+                "radius": crowd.radius.copy(),
+                "legs": self.legs.copy(),
+                "goal": crowd.goal.copy(),
+            },
+            "lidar": {
+                "angles": self.beam_angles.copy(),
+                "ranges": self.scans.copy(),
+                "max_range": self.cfg.max_range,
+            },
+        }
