@@ -1,6 +1,6 @@
 """Pillow renderer for world-state snapshots (docs/world_state.md): frames, PNGs and episodes.
 
-Frames are drawn at ``SUPERSAMPLE`` times the output size and downsampled with LANCZOS for
+Frames are drawn at ``SUPERSAMPLE`` times the output size and downsampled by block averaging for
 anti-aliasing; text is drawn afterwards at the output size so it stays crisp. World +y points
 up in the image. Episodes are written as GIF (Pillow) or MP4 (imageio with the optional
 ``imageio-ffmpeg`` backend, ``pip install coopuq[video]``), always to a temporary name in the
@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import importlib.util
 import os
-import threading
 import uuid
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, replace
@@ -50,7 +49,6 @@ HEADING_COLOR: Color = (25, 25, 25)
 TEXT_COLOR: Color = (20, 20, 20)
 
 _EPISODE_SUFFIXES = (".gif", ".mp4")
-_RESIZE_THREADS = min(4, os.cpu_count() or 1)
 
 
 def _blend(color: Color, other: Color, t: float) -> Color:
@@ -408,39 +406,10 @@ def _draw_text(img: Image.Image, lay: _Layout, scene: _Scene, title: str | None)
 
 
 def _downsample(canvas: Image.Image, size: tuple[int, int]) -> Image.Image:
-    """LANCZOS-resize ``canvas`` to ``size``, in horizontal strips on parallel threads.
-
-    Pillow releases the GIL while resampling, and a strip resized with ``box=`` reads its
-    kernel support from outside the box, so the strips join into exactly the full resize.
-    LANCZOS dominates the frame time, so this is where the cores pay off.
-    """
-    width, height = size
-    n = max(1, min(_RESIZE_THREADS, height // 64))
-    bounds = [round(height * k / n) for k in range(n + 1)]
-    fy = canvas.height / height
-    parts: list[Image.Image | None] = [None] * n
-
-    def resize_strip(k: int) -> None:
-        y0, y1 = bounds[k], bounds[k + 1]
-        box = (0.0, y0 * fy, float(canvas.width), y1 * fy)
-        parts[k] = canvas.resize((width, y1 - y0), Image.Resampling.LANCZOS, box=box)
-
-    # Threads are started per call (cheap next to the resize) so a forked worker never
-    # inherits a pool whose threads do not exist.
-    threads = [threading.Thread(target=resize_strip, args=(k,)) for k in range(1, n)]
-    for thread in threads:
-        thread.start()
-    resize_strip(0)
-    for thread in threads:
-        thread.join()
-    if n == 1:
-        return parts[0]  # type: ignore[return-value]
-    out = Image.new("RGB", size)
-    for k, part in enumerate(parts):
-        if part is None:  # a strip thread raised; its traceback has been printed
-            raise RuntimeError("downsampling a frame strip failed")
-        out.paste(part, (0, bounds[k]))
-    return out
+    """Average ``SUPERSAMPLE`` x ``SUPERSAMPLE`` pixel blocks: anti-aliasing at a quarter of
+    LANCZOS's cost (which dominated the frame time), then fit the exact output size."""
+    small = canvas.reduce(SUPERSAMPLE)
+    return small if small.size == size else small.resize(size, Image.Resampling.BILINEAR)
 
 
 def _render_image(

@@ -70,6 +70,9 @@ class World:
             for i, (p, r) in enumerate(zip(self.crowd.position, self.crowd.radius, strict=True))
         ]
         self._install_handlers()
+        # one buffer each way for the whole episode: a fresh pymunk.batch.Buffer per step leaks
+        # its native arrays (pymunk 7.4; its docs recommend reuse)
+        self._read_buf, self._write_buf = batch.Buffer(), batch.Buffer()
         self._index_records()
         self.legs = self.crowd.legs() if len(self.crowd) else np.zeros((0, 2, 3))
         self.segments = (
@@ -109,9 +112,10 @@ class World:
 
     def _index_records(self) -> None:
         """Map pymunk's native body order to robot and pedestrian indices (for batch I/O)."""
-        buf = batch.Buffer()
+        buf = self._read_buf
+        buf.clear()
         batch.get_space_bodies(self.space, batch.BodyFields.BODY_ID, buf)
-        ids = np.frombuffer(buf.int_buf(), dtype=np.int64)
+        ids = np.frombuffer(buf.int_buf(), dtype=np.int64).copy()
         robot = {b.id: i for i, b in enumerate(self._robot_bodies)}
         human = {b.id: i for i, b in enumerate(self._human_bodies)}
         self._robot_rec = np.array([k for k, b in enumerate(ids) if b in robot], dtype=np.int64)
@@ -157,7 +161,8 @@ class World:
         velocities = np.zeros((self._records, 2))
         velocities[self._robot_rec] = self.robot_vel[self._robot_idx]
         velocities[self._human_rec] = human_vel[self._human_idx]
-        buf = batch.Buffer()
+        buf = self._write_buf
+        buf.clear()
         buf.set_float_buf(velocities.tobytes())
         batch.set_space_bodies(self.space, batch.BodyFields.VELOCITY, buf)
         self.space.step(dt)
@@ -167,11 +172,12 @@ class World:
         return self._classify()
 
     def _read_back(self, dt: float) -> None:
-        buf = batch.Buffer()
+        buf = self._read_buf
+        buf.clear()
         batch.get_space_bodies(
             self.space, batch.BodyFields.POSITION | batch.BodyFields.VELOCITY, buf
         )
-        rec = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, 4)
+        rec = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, 4).copy()
         self.robot_pose[self._robot_idx, :2] = rec[self._robot_rec, :2]
         self.robot_pose[:, 2] = np.where(
             self.active,

@@ -1,0 +1,1 @@
+"""Datasets: shard schema, writer, reader, build, import/export, windows."""

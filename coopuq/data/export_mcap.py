@@ -1,0 +1,419 @@
+"""Export one recorded episode as an MCAP file to open and scrub through in Foxglove.
+
+Channels (Foxglove protobuf schemas; every message's log and publish time is
+``start_ns + timestamps[t]`` in nanoseconds, and its header timestamp is the same instant):
+
+- ``/tf`` (``foxglove.FrameTransforms``): world → ``robot_<i>`` for the robots active at step t.
+- ``/robot_<i>/pose`` (``foxglove.PoseInFrame``, frame ``world``): while robot i is active.
+- ``/robot_<i>/scan`` (``foxglove.LaserScan``, frame ``robot_<i>``): while robot i is active.
+  Beams without a return (range ≥ ``layout.max_range``) are written as +inf (REP 117), so
+  Foxglove draws hits only.
+- ``/robot_<i>/ground_truth`` (``foxglove.Grid``, frame ``robot_<i>``): with ``ground_truth``
+  only, while robot i is active: one little-endian float32 field ``occupancy``, its pose the
+  grid's lower-left corner (−S/2·res, −S/2·res) so that ``grid[r, c]`` lands where DESIGN.md
+  puts it (columns along +x, rows along +y).
+- ``/scene`` (``foxglove.SceneUpdate``, frame ``world``): when the episode has a world or goals:
+  arena walls, obstacles, goals, robots and pedestrians, every step.
+
+The same input gives the same bytes: times come from the episode alone and nothing is random.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import secrets
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+from foxglove_schemas_protobuf.Color_pb2 import Color
+from foxglove_schemas_protobuf.CylinderPrimitive_pb2 import CylinderPrimitive
+from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from foxglove_schemas_protobuf.Grid_pb2 import Grid
+from foxglove_schemas_protobuf.LaserScan_pb2 import LaserScan
+from foxglove_schemas_protobuf.LinePrimitive_pb2 import LinePrimitive
+from foxglove_schemas_protobuf.PackedElementField_pb2 import PackedElementField
+from foxglove_schemas_protobuf.Point3_pb2 import Point3
+from foxglove_schemas_protobuf.Pose_pb2 import Pose
+from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
+from foxglove_schemas_protobuf.Quaternion_pb2 import Quaternion
+from foxglove_schemas_protobuf.SceneEntity_pb2 import SceneEntity
+from foxglove_schemas_protobuf.SceneEntityDeletion_pb2 import SceneEntityDeletion
+from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+from foxglove_schemas_protobuf.TriangleListPrimitive_pb2 import TriangleListPrimitive
+from foxglove_schemas_protobuf.Vector2_pb2 import Vector2
+from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
+from google.protobuf.timestamp_pb2 import Timestamp
+from mcap_protobuf.writer import Writer
+
+from coopuq.data.schema import SCHEMA_VERSION, BeamLayout, EpisodeData, WorldTrack
+from coopuq.sim.render import (
+    HEADING_COLOR,
+    LEG_COLOR,
+    OBSTACLE_FILL,
+    OBSTACLE_OUTLINE,
+    WALL_COLOR,
+    robot_color,
+)
+
+GroundTruth = Callable[[int, int], np.ndarray]
+
+WORLD_FRAME = "world"
+WALL_HEIGHT = 0.5
+OBSTACLE_HEIGHT = 1.0
+ROBOT_HEIGHT = 0.3
+BODY_HEIGHT = 1.7
+LEG_HEIGHT = 0.8
+GOAL_RADIUS = 0.15
+LINE_THICKNESS = 0.03
+BODY_COLOR = (60, 170, 90)  # the renderer's pedestrian green, drawn at BODY_ALPHA
+BODY_ALPHA = 0.35
+
+
+def export_episode_mcap(
+    ep: EpisodeData,
+    layout: BeamLayout,
+    path: str | os.PathLike[str],
+    ground_truth: GroundTruth | None = None,
+    grid_resolution: float = 0.1,
+    *,
+    start_ns: int = 0,
+) -> Path:
+    """Write episode `ep` to the MCAP file `path` and return its path.
+
+    `ground_truth(robot, t)` gives robot's (S, S) occupancy grid in its ego frame at step t
+    (simulated data); it is called for active robots only. `start_ns` is the episode's start
+    on the file's clock. The file is written under a temporary name in the same directory and
+    renamed once complete, so an error leaves neither a partial file nor the temporary one.
+    """
+    angles = _scan_angles(layout)
+    _check_episode(ep, layout, grid_resolution)
+    times = _log_times(ep.timestamps, start_ns)
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+    stream = open(tmp, "xb")  # opened before `try`: never remove a file that is not ours
+    try:
+        with stream:
+            writer = Writer(stream)
+            writer.add_metadata("coopuq.episode", _metadata(ep, layout))
+            _write_steps(writer, ep, layout, angles, times, ground_truth, grid_resolution)
+            writer.finish()
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+# ---------------------------------------------------------------------------------------------
+# Validation and timing
+
+
+def _scan_angles(layout: BeamLayout) -> tuple[float, float]:
+    """(start_angle, end_angle) of a LaserScan, which can only hold evenly spaced beams."""
+    a = np.asarray(layout.angles, dtype=np.float64)
+    if a.ndim != 1 or a.size == 0 or not np.all(np.isfinite(a)):
+        raise ValueError("layout.angles must be a non-empty 1-D array of finite angles")
+    if a.size > 1:
+        step = (a[-1] - a[0]) / (a.size - 1)
+        if step == 0.0 or not np.allclose(np.diff(a), step, rtol=0.0, atol=1e-6):
+            raise ValueError("a foxglove.LaserScan needs evenly spaced beam angles")
+    return float(a[0]), float(a[-1])
+
+
+def _check_episode(ep: EpisodeData, layout: BeamLayout, grid_resolution: float) -> None:
+    """Raise ValueError where the episode's arrays disagree in shape with each other."""
+    t, n, b = ep.scans.shape
+    if b != layout.num_beams:
+        raise ValueError(f"scans have {b} beams, the layout {layout.num_beams}")
+    expected = {"poses": (t, n, 3), "active": (t, n), "timestamps": (t,)}
+    for name, shape in expected.items():
+        if np.shape(getattr(ep, name)) != shape:
+            raise ValueError(f"{name} has shape {np.shape(getattr(ep, name))}, expected {shape}")
+    if ep.goals is not None and np.shape(ep.goals) != (n, 2):
+        raise ValueError(f"goals has shape {np.shape(ep.goals)}, expected {(n, 2)}")
+    if not (np.isfinite(grid_resolution) and grid_resolution > 0.0):
+        raise ValueError(f"grid_resolution must be finite and > 0, got {grid_resolution!r}")
+
+
+def _log_times(timestamps: np.ndarray, start_ns: int) -> np.ndarray:
+    """(T,) int64 nanosecond log times ``start_ns + timestamps``; must not run backwards."""
+    ts = np.asarray(timestamps, dtype=np.float64)
+    if not np.all(np.isfinite(ts)):
+        raise ValueError("timestamps must be finite")
+    times = int(start_ns) + np.rint(ts * 1e9).astype(np.int64)
+    if times.size and (times[0] < 0 or np.any(np.diff(times) < 0)):
+        raise ValueError("log times must be >= 0 and non-decreasing")
+    return times
+
+
+def _metadata(ep: EpisodeData, layout: BeamLayout) -> dict[str, str]:
+    """The episode's description as MCAP metadata (string values; JSON where structured)."""
+    return {
+        "schema_version": str(SCHEMA_VERSION),
+        "num_steps": str(ep.num_steps),
+        "num_robots": str(ep.num_robots),
+        "num_beams": str(layout.num_beams),
+        "max_range": repr(float(layout.max_range)),
+        "no_return": "inf",
+        "robot_radius": repr(float(ep.robot_radius)),
+        "events": json.dumps(list(ep.events)),
+        "meta": json.dumps(ep.meta, sort_keys=True, default=str),
+    }
+
+
+# ---------------------------------------------------------------------------------------------
+# The per-step messages
+
+
+def _write_steps(
+    writer: Writer,
+    ep: EpisodeData,
+    layout: BeamLayout,
+    angles: tuple[float, float],
+    times: np.ndarray,
+    ground_truth: GroundTruth | None,
+    grid_resolution: float,
+) -> None:
+    """Write every step's messages, transforms first so the rest can be placed at once."""
+    scene = _SceneStream(ep) if ep.world is not None or ep.goals is not None else None
+    max_range = np.float32(layout.max_range)
+    for t in range(ep.num_steps):
+        ns = int(times[t])
+        stamp = _timestamp(ns)
+        robots = [int(i) for i in np.flatnonzero(ep.active[t])]
+        messages: list[tuple[str, object]] = []
+        if robots:
+            messages.append(("/tf", _transforms(ep.poses[t], robots, stamp)))
+        if scene is not None:
+            messages.append(("/scene", scene.update(t, stamp)))
+        for i in robots:
+            pose = PoseInFrame(timestamp=stamp, frame_id=WORLD_FRAME, pose=_pose(ep.poses[t, i]))
+            messages.append((f"/robot_{i}/pose", pose))
+            scan = _laser_scan(ep.scans[t, i], max_range, angles, i, stamp)
+            messages.append((f"/robot_{i}/scan", scan))
+            if ground_truth is not None:
+                grid = _grid(ground_truth(i, t), grid_resolution, i, stamp)
+                messages.append((f"/robot_{i}/ground_truth", grid))
+        for topic, message in messages:
+            writer.write_message(topic, message, log_time=ns, publish_time=ns, sequence=t)
+
+
+def _timestamp(ns: int) -> Timestamp:
+    """A protobuf Timestamp for `ns` nanoseconds on the file's clock."""
+    return Timestamp(seconds=ns // 1_000_000_000, nanos=ns % 1_000_000_000)
+
+
+def _yaw_quaternion(theta: float) -> Quaternion:
+    """The rotation by `theta` about +z."""
+    return Quaternion(x=0.0, y=0.0, z=float(np.sin(theta / 2)), w=float(np.cos(theta / 2)))
+
+
+def _pose(pose: np.ndarray, z: float = 0.0) -> Pose:
+    """A 2-D pose (x, y, θ) as a Foxglove Pose at height `z`."""
+    x, y, theta = (float(v) for v in pose)
+    return Pose(position=Vector3(x=x, y=y, z=z), orientation=_yaw_quaternion(theta))
+
+
+def _offset_pose(x: float, y: float, z: float = 0.0) -> Pose:
+    """A translation without rotation."""
+    return Pose(position=Vector3(x=x, y=y, z=z), orientation=Quaternion(w=1.0))
+
+
+def _transforms(poses: np.ndarray, robots: Sequence[int], stamp: Timestamp) -> FrameTransforms:
+    """world → robot_<i> for each robot i in `robots`; `poses` is the step's (N, 3)."""
+    transforms = []
+    for i in robots:
+        x, y, theta = (float(v) for v in poses[i])
+        transforms.append(
+            FrameTransform(
+                timestamp=stamp,
+                parent_frame_id=WORLD_FRAME,
+                child_frame_id=f"robot_{i}",
+                translation=Vector3(x=x, y=y, z=0.0),
+                rotation=_yaw_quaternion(theta),
+            )
+        )
+    return FrameTransforms(transforms=transforms)
+
+
+def _laser_scan(
+    ranges: np.ndarray,
+    max_range: np.float32,
+    angles: tuple[float, float],
+    robot: int,
+    stamp: Timestamp,
+) -> LaserScan:
+    """One scan in robot's frame, beams without a return as +inf."""
+    r = np.asarray(ranges, dtype=np.float32)
+    r = np.where(r >= max_range, np.float32(np.inf), r)
+    return LaserScan(
+        timestamp=stamp,
+        frame_id=f"robot_{robot}",
+        pose=_offset_pose(0.0, 0.0),
+        start_angle=angles[0],
+        end_angle=angles[1],
+        ranges=r.tolist(),
+    )
+
+
+def _grid(grid: np.ndarray, resolution: float, robot: int, stamp: Timestamp) -> Grid:
+    """An (S, S) ego-frame occupancy grid as a float32 Foxglove Grid centred on the robot."""
+    g = np.asarray(grid)
+    if g.ndim != 2 or g.shape[0] != g.shape[1]:
+        raise ValueError(f"ground truth grids must be square (S, S), got shape {g.shape}")
+    size = g.shape[0]
+    corner = -0.5 * size * resolution
+    return Grid(
+        timestamp=stamp,
+        frame_id=f"robot_{robot}",
+        pose=_offset_pose(corner, corner),
+        column_count=size,
+        cell_size=Vector2(x=resolution, y=resolution),
+        row_stride=4 * size,
+        cell_stride=4,
+        fields=[PackedElementField(name="occupancy", offset=0, type=PackedElementField.FLOAT32)],
+        data=np.ascontiguousarray(g, dtype="<f4").tobytes(),
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# The scene
+
+
+class _SceneStream:
+    """Builds each step's SceneUpdate and deletes the entities that have disappeared.
+
+    Every update carries the static entities too: on a seek Foxglove clears the scene and
+    replays only the latest message of each topic, so static things sent once at t0 would
+    vanish as soon as the user scrubs. They compress to almost nothing in the chunk.
+    """
+
+    def __init__(self, ep: EpisodeData) -> None:
+        self._ep = ep
+        self._static = _static_entities(ep.world, ep.goals)
+        self._previous: set[str] = set()
+
+    def update(self, t: int, stamp: Timestamp) -> SceneUpdate:
+        """The scene at step t: static entities, active robots, present pedestrians."""
+        entities = self._static + _robot_entities(self._ep, t)
+        if self._ep.world is not None:
+            entities += _pedestrian_entities(self._ep.world, t)
+        update = SceneUpdate()
+        ids = {e.id for e in entities}
+        for gone in sorted(self._previous - ids):
+            update.deletions.add(timestamp=stamp, type=SceneEntityDeletion.MATCHING_ID, id=gone)
+        for entity in entities:
+            added = update.entities.add()
+            added.CopyFrom(entity)
+            added.timestamp.CopyFrom(stamp)
+        self._previous = ids
+        return update
+
+
+def _rgba(rgb: tuple[int, int, int], alpha: float = 1.0) -> Color:
+    """A Foxglove Color from 8-bit RGB."""
+    return Color(r=rgb[0] / 255, g=rgb[1] / 255, b=rgb[2] / 255, a=alpha)
+
+
+def _entity(entity_id: str, **primitives: list) -> SceneEntity:
+    """A world-frame entity that lives until replaced or deleted."""
+    return SceneEntity(frame_id=WORLD_FRAME, id=entity_id, **primitives)
+
+
+def _outline(polygon: np.ndarray, z: float, rgb: tuple[int, int, int]) -> LinePrimitive:
+    """A closed outline of the (K, 2) polygon at height z."""
+    return LinePrimitive(
+        type=LinePrimitive.LINE_LOOP,
+        pose=_offset_pose(0.0, 0.0),
+        thickness=LINE_THICKNESS,
+        points=[Point3(x=float(x), y=float(y), z=z) for x, y in polygon],
+        color=_rgba(rgb),
+    )
+
+
+def _prism(polygon: np.ndarray, height: float, color: Color, top: bool) -> TriangleListPrimitive:
+    """The sides of the (K, 2) convex polygon extruded to `height`, and its top as a fan."""
+    k = len(polygon)
+    points = [Point3(x=float(x), y=float(y), z=z) for z in (0.0, height) for x, y in polygon]
+    indices: list[int] = []
+    for a in range(k):
+        b = (a + 1) % k
+        indices += [a, b, k + b, a, k + b, k + a]
+    if top:
+        for a in range(1, k - 1):
+            indices += [k, k + a, k + a + 1]
+    return TriangleListPrimitive(
+        pose=_offset_pose(0.0, 0.0), points=points, color=color, indices=indices
+    )
+
+
+def _cylinder(x: float, y: float, radius: float, height: float, color: Color) -> CylinderPrimitive:
+    """An upright cylinder standing on the floor at (x, y)."""
+    return CylinderPrimitive(
+        pose=_offset_pose(x, y, 0.5 * height),
+        size=Vector3(x=2.0 * radius, y=2.0 * radius, z=height),
+        bottom_scale=1.0,
+        top_scale=1.0,
+        color=color,
+    )
+
+
+def _static_entities(world: WorldTrack | None, goals: np.ndarray | None) -> list[SceneEntity]:
+    """Arena walls, obstacles (extruded polygons) and goals (flat disks in the robot's colour)."""
+    entities = []
+    if world is not None:
+        w, h = float(world.width), float(world.height)
+        arena = np.array([[0.0, 0.0], [w, 0.0], [w, h], [0.0, h]])
+        walls = _prism(arena, WALL_HEIGHT, _rgba(WALL_COLOR, 0.4), top=False)
+        outline = _outline(arena, 0.0, WALL_COLOR)
+        entities.append(_entity("arena", lines=[outline], triangles=[walls]))
+        for k, polygon in enumerate(world.obstacles):
+            poly = np.asarray(polygon, dtype=np.float64)
+            fill = _prism(poly, OBSTACLE_HEIGHT, _rgba(OBSTACLE_FILL), top=True)
+            outline = _outline(poly, OBSTACLE_HEIGHT, OBSTACLE_OUTLINE)
+            entities.append(_entity(f"obstacle_{k}", lines=[outline], triangles=[fill]))
+    if goals is not None:
+        for i, (x, y) in enumerate(np.asarray(goals, dtype=np.float64)):
+            disk = _cylinder(float(x), float(y), GOAL_RADIUS, 0.02, _rgba(robot_color(i), 0.6))
+            entities.append(_entity(f"goal_{i}", cylinders=[disk]))
+    return entities
+
+
+def _robot_entities(ep: EpisodeData, t: int) -> list[SceneEntity]:
+    """The robots active at step t: a cylinder in the robot's colour and a heading line."""
+    entities = []
+    r = float(ep.robot_radius)
+    for i in np.flatnonzero(ep.active[t]):
+        x, y, theta = (float(v) for v in ep.poses[t, i])
+        body = _cylinder(x, y, r, ROBOT_HEIGHT, _rgba(robot_color(int(i))))
+        z = ROBOT_HEIGHT + 0.01
+        tip = Point3(x=x + r * float(np.cos(theta)), y=y + r * float(np.sin(theta)), z=z)
+        heading = LinePrimitive(
+            type=LinePrimitive.LINE_STRIP,
+            pose=_offset_pose(0.0, 0.0),
+            thickness=LINE_THICKNESS,
+            points=[Point3(x=x, y=y, z=z), tip],
+            color=_rgba(HEADING_COLOR),
+        )
+        entities.append(_entity(f"robot_{i}", cylinders=[body], lines=[heading]))
+    return entities
+
+
+def _pedestrian_entities(world: WorldTrack, t: int) -> list[SceneEntity]:
+    """Pedestrians at step t: a translucent body of their radius and two opaque legs."""
+    entities = []
+    body_color, leg_color = _rgba(BODY_COLOR, BODY_ALPHA), _rgba(LEG_COLOR)
+    for j in range(world.human_position.shape[1]):
+        position, legs = world.human_position[t, j], world.human_legs[t, j]
+        if not (np.all(np.isfinite(position)) and np.all(np.isfinite(legs))):
+            continue  # not in the world at this step
+        x, y = (float(v) for v in position)
+        cylinders = [_cylinder(x, y, float(world.human_radius[j]), BODY_HEIGHT, body_color)]
+        cylinders += [
+            _cylinder(float(lx), float(ly), float(lr), LEG_HEIGHT, leg_color) for lx, ly, lr in legs
+        ]
+        entities.append(_entity(f"pedestrian_{j}", cylinders=cylinders))
+    return entities
