@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from collections import defaultdict
 from pathlib import Path
 
@@ -70,11 +71,11 @@ def _ground_truth(robot: int, t: int) -> np.ndarray:
 
 
 def _read(path: Path) -> dict[str, list]:
-    """topic → [(log_time, publish_time, schema name, decoded message)] in file order."""
+    """topic → [(log_time, publish_time, schema name, decoded message)] in log-time order."""
     out: dict[str, list] = defaultdict(list)
     with open(path, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
-        for schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=False):
+        for schema, channel, message, decoded in reader.iter_decoded_messages():
             out[channel.topic].append(
                 (message.log_time, message.publish_time, schema.name, decoded)
             )
@@ -204,6 +205,22 @@ def test_scene_entities(exported):
     assert all(not m[3].deletions for m in topics["/scene"][:-1])
 
 
+def test_summary_and_metadata(exported):
+    path, topics = exported
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        metadata = {m.name: m.metadata for m in reader.iter_metadata()}
+    counts = {
+        summary.channels[c].topic: k for c, k in summary.statistics.channel_message_counts.items()
+    }
+    assert counts == {topic: len(msgs) for topic, msgs in topics.items()}
+    info = metadata["coopuq.episode"]
+    assert (info["num_robots"], info["num_beams"], info["no_return"]) == ("2", "16", "inf")
+    assert json.loads(info["events"]) == [None, "goal"]
+    assert json.loads(info["meta"]) == {"seed": 3, "source": "test"}
+
+
 def test_same_input_same_bytes(exported, tmp_path):
     path, _ = exported
     again = export_episode_mcap(_episode(), _layout(), tmp_path / "b.mcap", _ground_truth)
@@ -234,6 +251,10 @@ def test_error_keeps_an_existing_file(tmp_path):
     bad = BeamLayout(angles=np.sort(np.random.default_rng(1).uniform(-3, 3, B)), max_range=7.0)
     with pytest.raises(ValueError, match="evenly spaced"):
         export_episode_mcap(_episode(), bad, path)
+    with pytest.raises(ValueError, match="scans must be"):
+        export_episode_mcap(
+            _episode(), BeamLayout(angles=np.linspace(-3, 3, B + 1), max_range=7), path
+        )
     with pytest.raises(ValueError, match="square"):
         export_episode_mcap(_episode(), _layout(), path, lambda i, t: np.zeros((4, 5)))
     assert list(tmp_path.iterdir()) == [path] and path.read_bytes() == b"old"

@@ -125,15 +125,20 @@ def _scan_angles(layout: BeamLayout) -> tuple[float, float]:
 
 def _check_episode(ep: EpisodeData, layout: BeamLayout, grid_resolution: float) -> None:
     """Raise ValueError where the episode's arrays disagree in shape with each other."""
-    t, n, b = ep.scans.shape
-    if b != layout.num_beams:
-        raise ValueError(f"scans have {b} beams, the layout {layout.num_beams}")
+    if np.ndim(ep.scans) != 3 or ep.scans.shape[2] != layout.num_beams:
+        raise ValueError(f"scans must be (T, N, {layout.num_beams}), got {np.shape(ep.scans)}")
+    t, n, _ = ep.scans.shape
     expected = {"poses": (t, n, 3), "active": (t, n), "timestamps": (t,)}
+    if ep.goals is not None:
+        expected["goals"] = (n, 2)
+    arrays = {name: getattr(ep, name) for name in expected}
+    if ep.world is not None:
+        m = np.shape(ep.world.human_radius)[0]
+        expected |= {"human_position": (t, m, 2), "human_legs": (t, m, 2, 3)}
+        arrays |= {name: getattr(ep.world, name) for name in ("human_position", "human_legs")}
     for name, shape in expected.items():
-        if np.shape(getattr(ep, name)) != shape:
-            raise ValueError(f"{name} has shape {np.shape(getattr(ep, name))}, expected {shape}")
-    if ep.goals is not None and np.shape(ep.goals) != (n, 2):
-        raise ValueError(f"goals has shape {np.shape(ep.goals)}, expected {(n, 2)}")
+        if np.shape(arrays[name]) != shape:
+            raise ValueError(f"{name} has shape {np.shape(arrays[name])}, expected {shape}")
     if not (np.isfinite(grid_resolution) and grid_resolution > 0.0):
         raise ValueError(f"grid_resolution must be finite and > 0, got {grid_resolution!r}")
 
