@@ -41,6 +41,9 @@ class World:
     ):
         self.scene, self.cfg = scene, cfg
         self.time, self.steps = 0.0, 0
+        # data collection keeps robots in the world after their events (contacts are never
+        # resolved for robots, so this changes nothing for anyone else)
+        self.persistent = False
         self.space = pymunk.Space()
         self.space.gravity = (0.0, 0.0)
         self._add_statics(scene)
@@ -203,7 +206,7 @@ class World:
             self._contacts[i].clear()
         self.scans = self.scan()
         for i, e in enumerate(events):
-            if e is not None:
+            if e is not None and not self.persistent:
                 self.events[i] = e
                 self.active[i] = False
                 self.robot_vel[i] = 0.0

@@ -1,0 +1,163 @@
+"""`coopuq-dataset`: build, info, verify, export and import datasets.
+
+    coopuq-dataset build [scale=demo] [out=DIR] [seed=0] [workers=2] [key=value ...]
+    coopuq-dataset info DIR
+    coopuq-dataset verify DIR
+    coopuq-dataset export DIR --episode N [--split test] --out episode.mcap
+    coopuq-dataset import RECORDING --out DIR [--topic /scan] [--odom TOPIC | --tf PARENT:CHILD
+                                               | --static | --scan-matching]
+
+User errors print one line `coopuq-dataset: error: ...` and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from coopuq.paths import config_dir
+
+
+def _compose_build(overrides: list[str]):
+    from hydra import compose, initialize_config_dir
+    from hydra.errors import HydraException
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    try:
+        with initialize_config_dir(config_dir=str(config_dir()), version_base="1.3"):
+            cfg = compose(config_name="dataset", overrides=overrides)
+        return OmegaConf.to_container(cfg, resolve=True)
+    except (HydraException, OmegaConfBaseException) as err:
+        raise ValueError(str(err).splitlines()[0]) from err
+
+
+def dataset_config_from(data: dict):
+    """The typed DatasetConfig (and out dir, workers) from a composed `dataset` config."""
+    from coopuq.data.build import DatasetConfig
+    from coopuq.data.collect import CollectConfig
+    from coopuq.sim.scenarios import load_scenario
+
+    sizes = data["scale"].get("dataset") or {}
+    try:
+        collect = CollectConfig(
+            **{k: tuple(v) if isinstance(v, list) else v for k, v in data["collect"].items()}
+        )
+    except TypeError as err:
+        raise ValueError(f"bad collect config: {err}") from err
+    env = load_scenario(data["scenario"], max_steps=10**9, **(data.get("env") or {}))
+    cfg = DatasetConfig(
+        env=env,
+        collect=collect,
+        episodes=dict(sizes.get("episodes", {})),
+        steps=int(sizes.get("steps", 400)),
+        episodes_per_shard=int(sizes.get("episodes_per_shard", 4)),
+        past=int(data["window"]["past"]),
+        future=int(data["window"]["future"]),
+        seed=int(data["seed"]),
+    )
+    return cfg, Path(data["out"]), int(data["workers"])
+
+
+def cmd_build(args) -> int:
+    from coopuq.data.build import build_dataset
+
+    cfg, out, workers = dataset_config_from(_compose_build(args.overrides))
+    index = build_dataset(cfg, out, workers=workers)
+    for split, s in index["splits"].items():
+        print(f"{split:5s} {s['episodes']:5d} episodes {s['samples']:9d} samples")
+    print(f"dataset {out}")
+    return 0
+
+
+def cmd_info(args) -> int:
+    from coopuq.data.inspect import info
+
+    print(info(Path(args.dir)))
+    return 0
+
+
+def cmd_verify(args) -> int:
+    from coopuq.data.inspect import verify
+
+    problems = verify(Path(args.dir))
+    for p in problems:
+        print(p, file=sys.stderr)
+    if problems:
+        return 1
+    print(f"{args.dir}: ok")
+    return 0
+
+
+def cmd_export(args) -> int:
+    from coopuq.data.inspect import export_episode
+
+    path = export_episode(Path(args.dir), args.episode, Path(args.out), split=args.split)
+    print(f"wrote {path}")
+    return 0
+
+
+def cmd_import(args) -> int:
+    from coopuq.data.importer import ImportOptions, import_recording
+
+    opts = ImportOptions(
+        topic=args.topic, odom=args.odom, tf=args.tf, static=args.static, split=args.split
+    )
+    index = import_recording(Path(args.recording), Path(args.out), opts)
+    s = index["splits"][opts.split]
+    print(f"imported {s['episodes']} episode(s), {s['samples']} samples into {args.out}")
+    return 0
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="coopuq-dataset", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="verb", required=True)
+    b = sub.add_parser("build", help="simulate a dataset (Hydra overrides: scale=, out=, seed=)")
+    b.add_argument("overrides", nargs="*")
+    b.set_defaults(run=cmd_build)
+    for name, fn, text in (
+        ("info", cmd_info, "counts, sizes, scenarios, schema"),
+        ("verify", cmd_verify, "checksums, schema, shapes, value ranges"),
+    ):
+        s = sub.add_parser(name, help=text)
+        s.add_argument("dir")
+        s.set_defaults(run=fn)
+    e = sub.add_parser("export", help="one episode as MCAP for Foxglove")
+    e.add_argument("dir")
+    e.add_argument("--episode", type=int, required=True)
+    e.add_argument("--split", default=None, help="default: test if present, else train")
+    e.add_argument("--out", required=True)
+    e.set_defaults(run=cmd_export)
+    i = sub.add_parser("import", help="a ROS 1/2 bag or MCAP as a dataset")
+    i.add_argument("recording")
+    i.add_argument("--out", required=True)
+    i.add_argument("--topic", default=None, help="the LaserScan topic (default: the only one)")
+    pose = i.add_mutually_exclusive_group()
+    pose.add_argument("--odom", default=None, help="nav_msgs/Odometry topic for the poses")
+    pose.add_argument("--tf", default=None, metavar="PARENT:CHILD", help="poses from /tf")
+    pose.add_argument("--static", action="store_true", help="a fixed sensor")
+    pose.add_argument(
+        "--scan-matching",
+        action="store_true",
+        help="2-D ICP between scans (the default without odometry)",
+    )
+    i.add_argument("--split", default="test", choices=["train", "test"])
+    i.set_defaults(run=cmd_import)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    try:
+        return args.run(args)
+    except (ValueError, FileNotFoundError, PermissionError) as err:
+        print(f"coopuq-dataset: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("coopuq-dataset: interrupted; rerun the same command to resume", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,180 @@
+"""`info`, `verify` and `export` of a built dataset directory."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from coopuq.data.build import INDEX, window_samples
+from coopuq.data.schema import SCHEMA_VERSION, EpisodeData
+from coopuq.data.shards import ShardError, ShardReader, file_sha256
+
+
+def load_index(root: Path) -> dict:
+    path = Path(root) / INDEX
+    if not Path(root).is_dir():
+        raise FileNotFoundError(f"{root}: no such dataset directory")
+    if not path.is_file():
+        raise ValueError(f"{root}: no {INDEX} (an unfinished build? rerun it to finish)")
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{path}: not valid JSON ({err.msg}, line {err.lineno})") from err
+
+
+def _human_bytes(n: float) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB"):
+        if n < 1024 or unit == "GiB":
+            return f"{n:.1f} {unit}" if unit != "B" else f"{int(n)} B"
+        n /= 1024
+    return f"{n:.1f} GiB"
+
+
+def info(root: Path) -> str:
+    """A human-readable summary: schema, scenario, counts and sizes per split."""
+    index = load_index(root)
+    cfg = index.get("config", {})
+    env = cfg.get("env", {})
+    lines = [
+        f"dataset        {root}",
+        f"schema         v{index['schema_version']} (coopuq {index['coopuq_version']})",
+        f"labels         {index.get('labels')}",
+        f"source         {index.get('source', 'sim')}",
+        f"scenario       {env.get('scenario', '-')}, pedestrians "
+        f"{env.get('num_pedestrians', '-')}, robots {env.get('num_robots', '-')}",
+        f"lidar          {env.get('num_beams', '-')} beams, {env.get('max_range', '-')} m",
+        f"window         τ={cfg.get('past')} past, h={cfg.get('future')} future",
+        f"seed           {index.get('seed')}",
+    ]
+    for split in index["splits"]:
+        shards = [s for s in index["shards"] if s["split"] == split]
+        size = sum(s["bytes"] for s in shards)
+        samples = sum(s["samples"] for s in shards)
+        lines.append(
+            f"{split:14s} {len(shards)} shards, {sum(s['episodes'] for s in shards)} "
+            f"episodes, {sum(s['steps'] for s in shards)} steps, {samples} samples, "
+            f"{_human_bytes(size)} ({size / max(samples, 1):.0f} B per window)"
+        )
+    return "\n".join(lines)
+
+
+def _check_episode(name: str, key: str, ep: EpisodeData, beams: int, max_range: float) -> list:
+    problems = []
+    t, n = ep.scans.shape[:2]
+    expect = {
+        "scans": (t, n, beams),
+        "poses": (t, n, 3),
+        "velocities": (t, n, 2),
+        "active": (t, n),
+        "timestamps": (t,),
+    }
+    for field, shape in expect.items():
+        if getattr(ep, field).shape != shape:
+            problems.append(
+                f"{name}: episode {key}: {field} has shape "
+                f"{getattr(ep, field).shape}, expected {shape}"
+            )
+    if problems:
+        return problems
+    if not np.all(np.isfinite(ep.scans)) or ep.scans.min() < 0 or ep.scans.max() > max_range:
+        problems.append(f"{name}: episode {key}: scans outside [0, {max_range}] or not finite")
+    if not np.all(np.isfinite(ep.poses)):
+        problems.append(f"{name}: episode {key}: poses contain NaN or inf")
+    if np.any(np.diff(ep.timestamps) <= 0):
+        problems.append(f"{name}: episode {key}: timestamps are not increasing")
+    if ep.world is not None:
+        m = ep.world.human_radius.shape[0]
+        if ep.world.human_legs.shape != (t, m, 2, 3) or ep.world.human_position.shape != (t, m, 2):
+            problems.append(
+                f"{name}: episode {key}: world arrays do not match {t} steps, {m} pedestrians"
+            )
+        elif m and (ep.world.human_legs[..., 2].min() <= 0 or ep.world.human_radius.min() <= 0):
+            problems.append(f"{name}: episode {key}: non-positive pedestrian or leg radius")
+    return problems
+
+
+def verify(root: Path) -> list[str]:
+    """Every problem found (empty when the dataset is sound): checksums, schema, shapes, ranges."""
+    root = Path(root)
+    index = load_index(root)
+    problems = []
+    cfg = index.get("config", {})
+    past, future = cfg.get("past", 5), cfg.get("future", 5)
+    listed = {s["file"] for s in index["shards"]}
+    for extra in sorted(p.name for p in root.glob("*.h5") if p.name not in listed):
+        problems.append(f"{extra}: shard not listed in {INDEX}")
+    for entry in index["shards"]:
+        name, path = entry["file"], root / entry["file"]
+        if not path.is_file():
+            problems.append(f"{name}: missing")
+            continue
+        digest = file_sha256(path)
+        if digest != entry["sha256"]:
+            problems.append(
+                f"{name}: checksum mismatch (index {entry['sha256'][:12]}…, "
+                f"file {digest[:12]}…): the file changed or is corrupt"
+            )
+            continue
+        reader = ShardReader(path)
+        try:
+            attrs = reader.attrs
+            if attrs.get("schema_version") != SCHEMA_VERSION:
+                problems.append(
+                    f"{name}: schema version {attrs.get('schema_version')}, "
+                    f"expected {SCHEMA_VERSION}"
+                )
+                continue
+            layout = reader.layout
+            samples = 0
+            for key in reader.episode_keys():
+                ep = reader.episode(key)
+                problems += _check_episode(name, key, ep, layout.num_beams, layout.max_range)
+                samples += window_samples(ep.active, past, future)
+            if samples != entry["samples"]:
+                problems.append(f"{name}: {samples} samples, index says {entry['samples']}")
+        except (ShardError, OSError, KeyError) as err:
+            problems.append(f"{name}: unreadable ({err})")
+        finally:
+            reader.close()
+    return problems
+
+
+def find_episode(root: Path, episode: int, split: str | None = None) -> tuple[EpisodeData, object]:
+    """The episode with index `episode` in `split` (default: test if present, else train)."""
+    index = load_index(root)
+    splits = list(index["splits"])
+    split = split or ("test" if "test" in splits else splits[0])
+    if split not in splits:
+        raise ValueError(f"{root}: no split {split!r}; splits: {splits}")
+    for entry in index["shards"]:
+        if entry["split"] != split:
+            continue
+        reader = ShardReader(Path(root) / entry["file"])
+        try:
+            for key in reader.episode_keys():
+                if int(reader.file["episodes"][key].attrs.get("episode", -1)) == episode:
+                    return reader.episode(key), reader.layout
+        finally:
+            reader.close()
+    n = index["splits"][split]["episodes"]
+    raise ValueError(f"{root}: split {split!r} has episodes 0..{n - 1}, not {episode}")
+
+
+def export_episode(root: Path, episode: int, out: Path, split: str | None = None) -> Path:
+    """One episode as MCAP with Foxglove schemas (ground-truth grids for simulated data)."""
+    from coopuq.data.export_mcap import export_episode_mcap
+
+    if out.suffix != ".mcap":
+        raise ValueError(f"--out must end in .mcap, got {out.name}")
+    ep, layout = find_episode(root, episode, split)
+    ground_truth = None
+    if ep.world is not None:
+        from coopuq.ogm import ground_truth_for_episode
+
+        def ground_truth(robot: int, t: int) -> np.ndarray:
+            return ground_truth_for_episode(ep, robot, [t])[0]
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    return export_episode_mcap(ep, layout, out, ground_truth=ground_truth)
