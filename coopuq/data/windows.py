@@ -76,6 +76,12 @@ def _splat(grid, frame, ranges, cos_a, sin_a, max_range, phi, ox, oy, mx, my, mr
             grid[frame, row, col] = 1.0
 
 
+def _pose_in(src: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """The pose `src` (3,) as (x, y, θ) in the frame of `ref` (3,)."""
+    phi, x, y = _relative(src, ref)
+    return np.array([x, y, phi])
+
+
 def _relative(src: np.ndarray, ref: np.ndarray) -> tuple[float, float, float]:
     """(φ, ox, oy): the pose `src` (3,) seen from the frame of `ref` (3,)."""
     c, s = np.cos(ref[2]), np.sin(ref[2])
@@ -252,7 +258,7 @@ class WindowDataset(torch.utils.data.Dataset):
         sources = [(i, 0)] + ([(j, c.delay) for j in nbrs] if c.fusion == "early" else [])
         past = self._grids(ep, cos_a, sin_a, max_range, sources, (t, i), rng, mask_robot=i)
         ref = ep.poses[t, i]
-        rel_past = np.array([_relative(ep.poses[u, i], ref) for u in range(t - c.past + 1, t + 1)])
+        rel_past = np.array([_pose_in(ep.poses[u, i], ref) for u in range(t - c.past + 1, t + 1)])
         item = {
             "past": past,
             "future": self._labels(ep, gt, cos_a, sin_a, max_range, i, t),
@@ -268,7 +274,7 @@ class WindowDataset(torch.utils.data.Dataset):
                 n_past[slot] = self._grids(ep, cos_a, sin_a, max_range, [(j, 0)], (t_sent, j), rng)
             item["neighbor_past"] = n_past
         for slot, j in enumerate(nbrs):
-            n_pose[slot] = _relative(self._noisy(ep.poses[t_sent, j], rng), ref)
+            n_pose[slot] = _pose_in(self._noisy(ep.poses[t_sent, j], rng), ref)
             n_mask[slot] = 1.0
         item["neighbor_pose"], item["neighbor_mask"] = n_pose, n_mask
         return {key: torch.from_numpy(v) for key, v in item.items()}

@@ -1,0 +1,86 @@
+"""Dataset build and loading throughput, and bytes on disk per window.
+
+    python benchmarks/bench_data.py [--episodes 4] [--steps 400]
+
+Prints: build throughput per core (environment steps/s and windows/s), bytes on disk per
+window, and single-process loader windows/s for each fusion mode (the target is >= 2,000
+early-fusion windows/s per core).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+
+from coopuq.data.build import DatasetConfig, build_dataset  # noqa: E402
+from coopuq.data.collect import CollectConfig  # noqa: E402
+from coopuq.data.windows import WindowConfig, WindowDataset  # noqa: E402
+from coopuq.sim.scenarios import load_scenario  # noqa: E402
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes", type=int, default=4)
+    parser.add_argument("--steps", type=int, default=400)
+    parser.add_argument("--windows", type=int, default=3000)
+    args = parser.parse_args()
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+    env = load_scenario("train", num_pedestrians=[10, 15], max_steps=10**9)
+    cfg = DatasetConfig(
+        env=env,
+        collect=CollectConfig(),
+        episodes={"train": args.episodes},
+        steps=args.steps,
+        episodes_per_shard=args.episodes,
+        seed=0,
+    )
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp) / "bench"
+        # warm the JIT caches with a one-episode build elsewhere
+        warm = DatasetConfig(**{**cfg.__dict__, "episodes": {"train": 1}, "steps": 20})
+        build_dataset(warm, Path(tmp) / "warm", workers=1, progress=False)
+        t0 = time.perf_counter()
+        index = build_dataset(cfg, root, workers=1, progress=False)
+        build_s = time.perf_counter() - t0
+        steps = args.episodes * args.steps
+        samples = index["splits"]["train"]["samples"]
+        size = sum(s["bytes"] for s in index["shards"])
+        print(
+            f"build, one core: {args.episodes} episodes x {args.steps} steps, 3 robots, "
+            f"10-15 pedestrians"
+        )
+        print(
+            f"  {steps / build_s:8.0f} env steps/s   {samples / build_s:8.0f} windows/s   "
+            f"{size / samples:6.0f} B on disk per window ({size / 2**20:.1f} MiB)"
+        )
+        print("loader, one process (windows/s, random access, after one pass of warm-up):")
+        for fusion in ("none", "early", "late"):
+            ds = WindowDataset(root, "train", WindowConfig(fusion=fusion, delay=2))
+            rng = np.random.default_rng(0)
+            order = rng.permutation(len(ds))[: args.windows]
+            for k in order[:200]:
+                ds[int(k)]
+            for reader in ds.readers:  # count episode loading too: empty the cache
+                reader.close()
+            ds._cache.clear()
+            t0 = time.perf_counter()
+            for k in order:
+                ds[int(k)]
+            dt = time.perf_counter() - t0
+            print(
+                f"  {fusion:6s} {len(order) / dt:8.0f} windows/s ({1e6 * dt / len(order):.0f} "
+                f"µs/window)"
+            )
+
+
+if __name__ == "__main__":
+    main()
