@@ -3,9 +3,11 @@
 The grid (DESIGN.md): `size` x `size` cells of `resolution` metres centred on the robot, in the
 robot's frame. With half = size / 2, `grid[r, c]` covers ego x in [(c - half) res,
 (c - half + 1) res) and ego y in [(r - half) res, (r - half + 1) res): columns run along +x
-(forward), rows along +y (left). A point's cell is (floor(y / res) + half, floor(x / res) + half);
-cell centres sit at ((c - half + 0.5) res, (r - half + 0.5) res). Every function here uses these
-two formulas, so a point exactly on a cell border lands where the division rounds it.
+(forward), rows along +y (left). A point's cell is (floor(y / res) + half, floor(x / res) + half),
+with the division evaluated as a product with 1 / res (exactly 10 for 0.1 m cells); cell centres
+sit at ((c - half + 0.5) res, (r - half + 0.5) res). `point_cells` and `rasterize` evaluate the
+same expression, so they agree bit for bit; a point within rounding of a cell border may land in
+either cell.
 """
 
 from __future__ import annotations
@@ -17,7 +19,6 @@ import numba
 import numpy as np
 
 from coopuq.data.schema import EpisodeData
-from coopuq.geometry import transform_points
 
 __all__ = [
     "GRID_RESOLUTION",
@@ -37,6 +38,7 @@ GRID_RESOLUTION = 0.1
 
 
 def _check_grid(size: int, resolution: float) -> tuple[int, float]:
+    """Validated (size, resolution): size an even int >= 2, resolution finite and > 0."""
     if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 2 or size % 2:
         raise ValueError(f"size must be an even int >= 2, got {size!r}")
     res = float(resolution)
@@ -66,7 +68,7 @@ def point_cells(
     if p.ndim < 2 or p.shape[-1] != 2:
         raise ValueError(f"points must have shape (..., P, 2), got {p.shape}")
     with np.errstate(invalid="ignore"):
-        idx = np.floor(p[..., ::-1] / res) + size // 2  # (row, col) from (y, x)
+        idx = np.floor(p[..., ::-1] * (1.0 / res)) + size // 2  # (row, col) from (y, x)
         inside = np.all((idx >= 0) & (idx < size), axis=-1)
     cells = np.where(inside[..., None], idx, -1.0).astype(np.int64)
     return cells, inside
@@ -80,15 +82,17 @@ def _rasterize_kernel(
     (N, S, S) float32 and zero on entry; mask (N, P) is read only when use_mask."""
     size = out.shape[1]
     half = size // 2
+    inv = 1.0 / res
     for n in range(points.shape[0]):
+        grid = out[n]
         for p in range(points.shape[1]):
             if use_mask and not mask[n, p]:
                 continue
-            u = math.floor(points[n, p, 0] / res) + half
-            v = math.floor(points[n, p, 1] / res) + half
+            u = math.floor(points[n, p, 0] * inv) + half
+            v = math.floor(points[n, p, 1] * inv) + half
             # Written as comparisons that NaN fails, before any int conversion.
             if u >= 0 and u < size and v >= 0 and v < size:
-                out[n, int(v), int(u)] = 1.0
+                grid[int(v), int(u)] = 1.0
 
 
 def rasterize(
@@ -109,7 +113,7 @@ def rasterize(
     if p.ndim < 2 or p.shape[-1] != 2:
         raise ValueError(f"points must have shape (..., P, 2), got {p.shape}")
     lead, n_points = p.shape[:-2], p.shape[-2]
-    flat = np.ascontiguousarray(p.reshape(-1, n_points, 2))
+    flat = np.ascontiguousarray(p.reshape(math.prod(lead), n_points, 2))
     if mask is None:
         m = np.zeros((0, 0), dtype=np.bool_)
     else:
@@ -160,67 +164,78 @@ def scan_grid(
 
 
 @numba.njit(cache=True)
+def _cell_affine(src: np.ndarray, dst: np.ndarray, res: float, size: int) -> tuple:
+    """Γ of eq. 4 from the dst frame to the src frame, in cell units: poses (3,) → (a, b, u0,
+    v0) such that the dst cell (r, c) centre sits at u = a c - b r + u0, v = b c + a r + v0 in
+    the src grid, where cell (r', c') spans u in [c', c' + 1) and v in [r', r' + 1)."""
+    a, b = math.cos(dst[2] - src[2]), math.sin(dst[2] - src[2])
+    cs, sn = math.cos(src[2]), math.sin(src[2])
+    dx, dy = dst[0] - src[0], dst[1] - src[1]
+    ox, oy = cs * dx + sn * dy, -sn * dx + cs * dy  # the dst origin in the src frame
+    half = size // 2
+    k = half - 0.5  # cell centre (c, r) is at metres ((c - k) res, (r - k) res)
+    return a, b, ox / res + half - k * (a - b), oy / res + half - k * (b + a)
+
+
+@numba.njit(cache=True)
 def _warp_kernel(
     grid: np.ndarray,
-    affine: np.ndarray,
+    src: np.ndarray,
+    dst: np.ndarray,
     res: float,
     order: int,
     out: np.ndarray,
     covered: np.ndarray,
 ) -> None:
-    """Resample grid (K, M, S, S) into out (same shape, zero on entry) and covered (K, S, S).
-
-    affine (K, 2, 3) maps dst-frame points to src-frame points: p_src = A[:, :2] p_dst + A[:, 2].
-    """
+    """Resample grid (K, M, S, S) from frames src (K, 3) into frames dst (K, 3): out (same
+    shape as grid, zero on entry) and covered (K, S, S)."""
     size = grid.shape[2]
-    half = size // 2
     for k in range(grid.shape[0]):
-        a = affine[k]
+        a, b, u0, v0 = _cell_affine(src[k], dst[k], res, size)
+        g = grid[k]
+        o = out[k]
         for r in range(size):
-            y = (r - half + 0.5) * res
             for c in range(size):
-                x = (c - half + 0.5) * res
-                # (u, v): src position in cell units, cell c spanning u in [c, c + 1).
-                u = (a[0, 0] * x + a[0, 1] * y + a[0, 2]) / res + half
-                v = (a[1, 0] * x + a[1, 1] * y + a[1, 2]) / res + half
+                u = a * c - b * r + u0
+                v = b * c + a * r + v0
                 if not (u >= 0 and u < size and v >= 0 and v < size):
                     continue
                 covered[k, r, c] = True
                 if order == 0:
-                    ci, ri = int(math.floor(u)), int(math.floor(v))
-                    for m in range(grid.shape[1]):
-                        out[k, m, r, c] = grid[k, m, ri, ci]
+                    ci, ri = int(u), int(v)  # u, v >= 0: truncation is floor
+                    for m in range(g.shape[0]):
+                        o[m, r, c] = g[m, ri, ci]
                     continue
                 # Bilinear on cell centres; neighbours off the grid count as 0.
-                fu, fv = u - 0.5, v - 0.5
-                c0, r0 = math.floor(fu), math.floor(fv)
-                wc, wr = fu - c0, fv - r0
-                c0i, r0i = int(c0), int(r0)
-                for m in range(grid.shape[1]):
-                    acc = 0.0
-                    for dr in range(2):
-                        rr = r0i + dr
-                        if rr < 0 or rr >= size:
-                            continue
-                        w_r = wr if dr else 1.0 - wr
-                        for dc in range(2):
-                            cc = c0i + dc
-                            if cc < 0 or cc >= size:
-                                continue
-                            acc += w_r * (wc if dc else 1.0 - wc) * grid[k, m, rr, cc]
-                    out[k, m, r, c] = acc
-
-
-def _frame_affine(src_pose: np.ndarray, dst_pose: np.ndarray) -> np.ndarray:
-    """(K, 2, 3) affine maps dst frame → src frame from poses (K, 3), via Γ (eq. 4) applied to
-    the dst frame's origin and unit axes."""
-    basis = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
-    p = transform_points(basis, dst_pose, src_pose)  # (K, 3, 2)
-    affine = np.empty((p.shape[0], 2, 3))
-    affine[:, :, 0] = p[:, 1] - p[:, 0]
-    affine[:, :, 1] = p[:, 2] - p[:, 0]
-    affine[:, :, 2] = p[:, 0]
-    return affine
+                # floor(u - 0.5) as a truncation of the positive u + 0.5 (cheaper than floor).
+                ci, ri = int(u + 0.5) - 1, int(v + 0.5) - 1
+                wc, wr = u - 0.5 - ci, v - 0.5 - ri
+                # float32 weights: the grids are float32, and this halves the conversions.
+                w00, w01 = np.float32((1.0 - wr) * (1.0 - wc)), np.float32((1.0 - wr) * wc)
+                w10, w11 = np.float32(wr * (1.0 - wc)), np.float32(wr * wc)
+                if ci >= 0 and ci < size - 1 and ri >= 0 and ri < size - 1:
+                    for m in range(g.shape[0]):
+                        o[m, r, c] = (
+                            w00 * g[m, ri, ci]
+                            + w01 * g[m, ri, ci + 1]
+                            + w10 * g[m, ri + 1, ci]
+                            + w11 * g[m, ri + 1, ci + 1]
+                        )
+                    continue
+                # At the border: drop the taps that fall off the grid.
+                w00 *= np.float32(ri >= 0 and ci >= 0)
+                w01 *= np.float32(ri >= 0 and ci < size - 1)
+                w10 *= np.float32(ri < size - 1 and ci >= 0)
+                w11 *= np.float32(ri < size - 1 and ci < size - 1)
+                r1, c1 = min(ri + 1, size - 1), min(ci + 1, size - 1)
+                ri, ci = max(ri, 0), max(ci, 0)
+                for m in range(g.shape[0]):
+                    o[m, r, c] = (
+                        w00 * g[m, ri, ci]
+                        + w01 * g[m, ri, c1]
+                        + w10 * g[m, r1, ci]
+                        + w11 * g[m, r1, c1]
+                    )
 
 
 def warp_grid(
@@ -261,14 +276,16 @@ def warp_grid(
         if g.ndim < 3 or g.shape[0] != k:
             raise ValueError(f"batched poses (K={k}, 3) need grid (K, ..., S, S), got {g.shape}")
         src, dst = np.broadcast_to(src, (k, 3)), np.broadcast_to(dst, (k, 3))
-        flat = g.reshape(k, -1, size, size)
+        flat = g.reshape(k, math.prod(g.shape[1:-2]), size, size)
     else:
         src, dst = src[None], dst[None]
-        flat = g.reshape(1, -1, size, size)
+        flat = g.reshape(1, math.prod(g.shape[:-2]), size, size)
     flat = np.ascontiguousarray(flat, dtype=np.float32)
     out = np.zeros(flat.shape, dtype=np.float32)
     covered = np.zeros((flat.shape[0], size, size), dtype=np.bool_)
-    _warp_kernel(flat, _frame_affine(src, dst), res, order, out, covered)
+    _warp_kernel(
+        flat, np.ascontiguousarray(src), np.ascontiguousarray(dst), res, order, out, covered
+    )
     return out.reshape(g.shape), covered if batched else covered[0]
 
 
@@ -297,39 +314,104 @@ def _row_range(y0: float, y1: float, res: float, size: int) -> tuple[int, int]:
 
 
 @numba.njit(cache=True)
-def _capsule_row(ax: float, ay: float, bx: float, by: float, y: float, d: float) -> tuple:
-    """(lo, hi): the x for which (x, y) lies within d of segment AB (lo > hi when none).
+def _capsule_rows(
+    ax: float,
+    ay: float,
+    bx: float,
+    by: float,
+    d: float,
+    res: float,
+    rows: tuple[int, int],
+    lo_row: np.ndarray,
+    hi_row: np.ndarray,
+) -> None:
+    """Widen [lo_row[r], hi_row[r]], shape (S,), for each row r in rows (first, last) by the x
+    for which (x, y_r), y_r the row's centre, lies within d of the ego-frame segment AB.
 
     The capsule is the union of the disks of radius d at A and B and the rectangle swept by
-    AB along its normal; being convex, its intersection with the line is the hull of the pieces'.
+    AB along its normal; being convex, it meets the line in the hull of the pieces' intervals.
+    With w = x - ax and wy = y_r - ay the rectangle is 0 <= ex w + ey wy <= |AB|^2 (along) and
+    |ex wy - ey w| <= d |AB| (across): both are intervals in w whose ends move linearly in wy.
     """
-    lo, hi = math.inf, -math.inf
-    for px, py in ((ax, ay), (bx, by)):
-        h2 = d * d - (y - py) * (y - py)
-        if h2 >= 0.0:
-            h = math.sqrt(h2)
-            lo, hi = min(lo, px - h), max(hi, px + h)
+    half = lo_row.shape[0] // 2
     ex, ey = bx - ax, by - ay
     l2 = ex * ex + ey * ey
-    if l2 > 0.0:
+    if ex != 0.0:
+        along_slope, along_width = -ey / ex, l2 / ex
+    if ey != 0.0:
+        across_slope, across_half = ex / ey, d * math.sqrt(l2) / abs(ey)
+    for r in range(rows[0], rows[1] + 1):
+        y = (r - half + 0.5) * res
+        lo, hi = lo_row[r], hi_row[r]
+        for px, py in ((ax, ay), (bx, by)):
+            h2 = d * d - (y - py) * (y - py)
+            if h2 >= 0.0:
+                h = math.sqrt(h2)
+                lo, hi = min(lo, px - h), max(hi, px + h)
         wy = y - ay
-        # With w = x - ax: along-edge 0 <= ex w + ey wy <= l2, across |ex wy - ey w| <= d |AB|.
         w_lo, w_hi = -math.inf, math.inf
-        k = ey * wy
         if ex != 0.0:
-            w1, w2 = -k / ex, (l2 - k) / ex
-            w_lo, w_hi = min(w1, w2), max(w1, w2)
-        elif not (0.0 <= k <= l2):
-            return lo, hi
-        m, dl = ex * wy, d * math.sqrt(l2)
+            w = along_slope * wy
+            w_lo, w_hi = min(w, w + along_width), max(w, w + along_width)
+        elif not (0.0 <= ey * wy <= l2):
+            w_lo = math.inf  # beside the (vertical) segment's ends, and l2 == 0
         if ey != 0.0:
-            w1, w2 = (m - dl) / ey, (m + dl) / ey
-            w_lo, w_hi = max(w_lo, min(w1, w2)), min(w_hi, max(w1, w2))
-        elif abs(m) > dl:
-            return lo, hi
+            w = across_slope * wy
+            w_lo, w_hi = max(w_lo, w - across_half), min(w_hi, w + across_half)
+        elif not (abs(ex * wy) <= d * abs(ex)):
+            w_lo = math.inf  # too far from the (horizontal) segment's line
         if w_lo <= w_hi:
             lo, hi = min(lo, ax + w_lo), max(hi, ax + w_hi)
-    return lo, hi
+        lo_row[r], hi_row[r] = lo, hi
+
+
+@numba.njit(cache=True)
+def _draw_static(
+    pose: np.ndarray,
+    vertices: np.ndarray,
+    shape_start: np.ndarray,
+    closed: np.ndarray,
+    bound: np.ndarray,
+    res: float,
+    grid: np.ndarray,
+    ego: np.ndarray,
+    lo_row: np.ndarray,
+    hi_row: np.ndarray,
+) -> None:
+    """Draw the walls and obstacles (see _ground_truth_kernel) seen from pose (3,) into grid
+    (S, S); ego (V, 2), lo_row and hi_row (S,) are scratch."""
+    size = grid.shape[0]
+    d = 0.5 * res
+    extent = 0.5 * size * res + d
+    px, py = pose[0], pose[1]
+    cs, sn = math.cos(pose[2]), math.sin(pose[2])
+    for i in range(shape_start.shape[0] - 1):
+        bx, by = bound[i, 0] - px, bound[i, 1] - py
+        reach = extent + bound[i, 2]
+        if abs(cs * bx + sn * by) > reach or abs(-sn * bx + cs * by) > reach:
+            continue
+        v0, v1 = shape_start[i], shape_start[i + 1]
+        y_min, y_max = math.inf, -math.inf
+        for j in range(v0, v1):
+            wx, wy = vertices[j, 0] - px, vertices[j, 1] - py
+            ego[j, 0] = cs * wx + sn * wy
+            ego[j, 1] = -sn * wx + cs * wy
+            y_min, y_max = min(y_min, ego[j, 1]), max(y_max, ego[j, 1])
+        r_first, r_last = _row_range(y_min - d, y_max + d, res, size)
+        if r_first > r_last:
+            continue
+        for r in range(r_first, r_last + 1):  # (numba's slice assignment is slow)
+            lo_row[r], hi_row[r] = math.inf, -math.inf
+        # A convex polygon's dilated row chord is the hull of its edges' capsule chords.
+        n_edges = v1 - v0 if closed[i] else v1 - v0 - 1
+        for e in range(n_edges):
+            a, b = v0 + e, v0 + (e + 1) % (v1 - v0)
+            ay, by = ego[a, 1], ego[b, 1]
+            rows = _row_range(min(ay, by) - d, max(ay, by) + d, res, size)
+            _capsule_rows(ego[a, 0], ay, ego[b, 0], by, d, res, rows, lo_row, hi_row)
+        for r in range(r_first, r_last + 1):
+            if lo_row[r] <= hi_row[r]:
+                _fill_row(grid, r, lo_row[r], hi_row[r], res)
 
 
 @numba.njit(cache=True)
@@ -354,48 +436,27 @@ def _ground_truth_kernel(
     """
     n_frames, size = out.shape[0], out.shape[1]
     d = 0.5 * res
-    extent = 0.5 * size * res + d
     ego = np.empty_like(vertices)
-    lo_row = np.empty(size)
-    hi_row = np.empty(size)
+    lo_row, hi_row = np.empty(size), np.empty(size)
+    flat = out.reshape(n_frames, size * size)
     for f in range(n_frames):
-        px, py, th = poses[f, 0], poses[f, 1], poses[f, 2]
-        if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(th)):
+        pose = poses[f]
+        if not (np.isfinite(pose[0]) and np.isfinite(pose[1]) and np.isfinite(pose[2])):
             return 1
-        cs, sn = math.cos(th), math.sin(th)
+        # The frames of a window share the ego pose: draw the static world once for them.
+        prev = poses[f - 1]
+        if f > 0 and pose[0] == prev[0] and pose[1] == prev[1] and pose[2] == prev[2]:
+            for i in range(size * size):  # (numba's slice assignment is slow)
+                flat[f, i] = flat[f - 1, i]
+        else:
+            _draw_static(
+                pose, vertices, shape_start, closed, bound, res, out[f], ego, lo_row, hi_row
+            )
+    for f in range(n_frames):
+        pose = poses[f]
         grid = out[f]
-        for i in range(shape_start.shape[0] - 1):
-            bx, by = bound[i, 0] - px, bound[i, 1] - py
-            if abs(cs * bx + sn * by) > extent + bound[i, 2]:
-                continue
-            if abs(-sn * bx + cs * by) > extent + bound[i, 2]:
-                continue
-            v0, v1 = shape_start[i], shape_start[i + 1]
-            y_min, y_max = math.inf, -math.inf
-            for j in range(v0, v1):
-                wx, wy = vertices[j, 0] - px, vertices[j, 1] - py
-                ego[j, 0] = cs * wx + sn * wy
-                ego[j, 1] = -sn * wx + cs * wy
-                y_min, y_max = min(y_min, ego[j, 1]), max(y_max, ego[j, 1])
-            r_first, r_last = _row_range(y_min - d, y_max + d, res, size)
-            if r_first > r_last:
-                continue
-            lo_row[r_first : r_last + 1] = math.inf
-            hi_row[r_first : r_last + 1] = -math.inf
-            # A convex polygon's row chord, dilated, is the hull of its edges' capsule chords.
-            n_edges = v1 - v0 if closed[i] else v1 - v0 - 1
-            for e in range(n_edges):
-                a = v0 + e
-                b = v0 + (e + 1) % (v1 - v0)
-                ax, ay, bx, by = ego[a, 0], ego[a, 1], ego[b, 0], ego[b, 1]
-                e_first, e_last = _row_range(min(ay, by) - d, max(ay, by) + d, res, size)
-                for r in range(max(e_first, r_first), min(e_last, r_last) + 1):
-                    y = (r - size // 2 + 0.5) * res
-                    lo, hi = _capsule_row(ax, ay, bx, by, y, d)
-                    lo_row[r], hi_row[r] = min(lo_row[r], lo), max(hi_row[r], hi)
-            for r in range(r_first, r_last + 1):
-                if lo_row[r] <= hi_row[r]:
-                    _fill_row(grid, r, lo_row[r], hi_row[r], res)
+        px, py = pose[0], pose[1]
+        cs, sn = math.cos(pose[2]), math.sin(pose[2])
         for j in range(circle_start[f], circle_start[f + 1]):
             cx, cy, rad = circles[j, 0], circles[j, 1], circles[j, 2]
             if not (math.isfinite(cx) and math.isfinite(cy) and math.isfinite(rad)):
@@ -451,7 +512,9 @@ class GroundTruthRasterizer:
     Algorithm: every shape is rasterised row by row. The dilated segment ("capsule") meets a
     row's centre line in one interval, found in closed form; a convex polygon's dilated row
     interval is the hull of its edges' intervals; a circle's is a chord. Only the rows a shape
-    spans are visited, and shapes whose bounding circle misses the grid are skipped.
+    spans are visited, and shapes whose bounding circle misses the grid are skipped. Consecutive
+    frames with the same ego pose (a window's frames, all in the frame of its current time)
+    draw the walls and obstacles once and copy them.
     """
 
     def __init__(

@@ -216,10 +216,10 @@ def _yaw_quaternion(theta: float) -> Quaternion:
     return Quaternion(x=0.0, y=0.0, z=float(np.sin(theta / 2)), w=float(np.cos(theta / 2)))
 
 
-def _pose(pose: np.ndarray, z: float = 0.0) -> Pose:
-    """A 2-D pose (x, y, θ) as a Foxglove Pose at height `z`."""
+def _pose(pose: np.ndarray) -> Pose:
+    """A 2-D pose (x, y, θ) as a Foxglove Pose on the floor."""
     x, y, theta = (float(v) for v in pose)
-    return Pose(position=Vector3(x=x, y=y, z=z), orientation=_yaw_quaternion(theta))
+    return Pose(position=Vector3(x=x, y=y, z=0.0), orientation=_yaw_quaternion(theta))
 
 
 def _offset_pose(x: float, y: float, z: float = 0.0) -> Pose:

@@ -171,10 +171,12 @@ def export_episode(root: Path, episode: int, out: Path, split: str | None = None
     ep, layout = find_episode(root, episode, split)
     ground_truth = None
     if ep.world is not None:
-        from coopuq.ogm import ground_truth_for_episode
+        from coopuq.ogm import GroundTruthRasterizer, ground_truth_for_episode
+
+        raster = GroundTruthRasterizer(ep.world.width, ep.world.height, ep.world.obstacles)
 
         def ground_truth(robot: int, t: int) -> np.ndarray:
-            return ground_truth_for_episode(ep, robot, [t])[0]
+            return ground_truth_for_episode(ep, robot, [t], rasterizer=raster)[0]
 
     out.parent.mkdir(parents=True, exist_ok=True)
     return export_episode_mcap(ep, layout, out, ground_truth=ground_truth)
