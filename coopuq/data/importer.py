@@ -67,7 +67,7 @@ def _poses(path: Path, opts: ImportOptions, raw, ticks: np.ndarray, index: np.nd
 def recording_episode(path: Path, opts: ImportOptions) -> tuple[EpisodeData, BeamLayout]:
     """Read and resample one recording into a single-robot episode."""
     raw = read_scans(path, opts.topic)
-    ticks, index = resample_times(raw.stamps, opts.rate_hz)
+    ticks, index = resample_times(raw.stamps, rate_hz=opts.rate_hz)
     layout = BeamLayout(beam_angles(opts.num_beams), opts.max_range)
     scans = resample_beams(
         raw.ranges[index], raw.angle_min, raw.angle_increment, raw.range_min, raw.range_max, layout

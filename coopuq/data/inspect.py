@@ -37,14 +37,24 @@ def info(root: Path) -> str:
     index = load_index(root)
     cfg = index.get("config", {})
     env = cfg.get("env", {})
+    reader = ShardReader(Path(root) / index["shards"][0]["file"])
+    try:
+        layout = reader.layout
+    finally:
+        reader.close()
     lines = [
         f"dataset        {root}",
         f"schema         v{index['schema_version']} (coopuq {index['coopuq_version']})",
         f"labels         {index.get('labels')}",
         f"source         {index.get('source', 'sim')}",
-        f"scenario       {env.get('scenario', '-')}, pedestrians "
-        f"{env.get('num_pedestrians', '-')}, robots {env.get('num_robots', '-')}",
-        f"lidar          {env.get('num_beams', '-')} beams, {env.get('max_range', '-')} m",
+        (
+            f"scenario       {env.get('scenario')}, pedestrians {env.get('num_pedestrians')}, "
+            f"robots {env.get('num_robots')}"
+            if env
+            else f"recording      {cfg.get('recording')}, poses from "
+            f"{cfg.get('options', {}).get('pose_source', 'scan matching')}"
+        ),
+        f"lidar          {layout.num_beams} beams, {layout.max_range:g} m",
         f"window         τ={cfg.get('past')} past, h={cfg.get('future')} future",
         f"seed           {index.get('seed')}",
     ]

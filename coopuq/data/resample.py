@@ -1,0 +1,197 @@
+"""Resampling real recordings onto the dataset's conventions: beams, 10 Hz ticks and poses.
+
+A recording's LiDAR has its own field of view, beam spacing and validity rules; the dataset's
+scans use one `BeamLayout` (DESIGN.md: beam k at -pi + k 2 pi / B, 7 m) where a beam with no
+return reads `layout.max_range`. Recordings are also timed by their sensors, not by the 10 Hz
+simulation clock, so scans are picked per tick and poses are interpolated at the picked times.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from coopuq.data.recordings import RecordingError
+from coopuq.data.schema import BeamLayout
+from coopuq.geometry import wrap_angle
+
+__all__ = ["interpolate_poses", "resample_beams", "resample_times", "valid_returns"]
+
+_TWO_PI = 2.0 * math.pi
+# Seconds by which a sample may miss a tick and still count as on it: epoch stamps in float64
+# carry about 0.2 us of rounding.
+_TICK_SLACK = 1e-6
+
+
+def valid_returns(ranges: np.ndarray, range_min: float, range_max: float) -> np.ndarray:
+    """Readings that are real returns, same shape as `ranges` (bool).
+
+    A return is finite, > 0 (many drivers write 0 for "no echo" even when range_min is 0) and
+    within [range_min, range_max].
+    """
+    r = np.asarray(ranges)
+    with np.errstate(invalid="ignore"):
+        return np.isfinite(r) & (r > 0.0) & (r >= range_min) & (r <= range_max)
+
+
+def _layout_spacing(angles: np.ndarray) -> float:
+    """Angular width (rad) of one target beam's sector: the median circular gap, (B,) → float."""
+    if angles.shape[0] == 1:
+        return _TWO_PI
+    a = np.sort(wrap_angle(angles))
+    gaps = np.diff(np.append(a, a[0] + _TWO_PI))
+    return float(np.median(gaps))
+
+
+def _nearest_target(phi: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For angles phi (N,), the nearest target angle (circularly) among targets (B,).
+
+    Returns (index (N,) int64 into targets, circular distance (N,) rad).
+    """
+    order = np.argsort(wrap_angle(targets), kind="stable")
+    a = wrap_angle(targets)[order]
+    p = wrap_angle(phi)
+    hi = np.searchsorted(a, p) % a.shape[0]
+    lo = (hi - 1) % a.shape[0]
+    d_hi = np.abs(wrap_angle(a[hi] - p))
+    d_lo = np.abs(wrap_angle(a[lo] - p))
+    pick = np.where(d_lo <= d_hi, lo, hi)
+    return order[pick], np.minimum(d_lo, d_hi)
+
+
+def _check_sensor(ranges: np.ndarray, angle_increment: float, layout: BeamLayout) -> None:
+    """Raise RecordingError for a sensor description that cannot be mapped onto `layout`."""
+    if ranges.ndim != 2 or ranges.shape[1] == 0:
+        raise RecordingError(
+            f"scans must have shape (T, B_src) with B_src >= 1, got {ranges.shape}"
+        )
+    if not (math.isfinite(angle_increment) and angle_increment > 0.0):
+        raise RecordingError(
+            f"angle_increment must be finite and > 0, got {angle_increment!r} "
+            "(a clockwise sensor needs its beams reversed first)"
+        )
+    span = ranges.shape[1] * angle_increment
+    if span > _TWO_PI + angle_increment:
+        raise RecordingError(
+            f"{ranges.shape[1]} beams at {angle_increment:.6g} rad span {math.degrees(span):.1f}"
+            " deg > 360 deg: angle_increment does not match the number of beams"
+        )
+    if layout.num_beams < 1 or not (math.isfinite(layout.max_range) and layout.max_range > 0):
+        raise RecordingError(f"bad target layout: {layout.num_beams} beams, {layout.max_range} m")
+
+
+def resample_beams(
+    ranges: np.ndarray,
+    angle_min: float,
+    angle_increment: float,
+    range_min: float,
+    range_max: float,
+    layout: BeamLayout,
+) -> np.ndarray:
+    """Map scans (T, B_src) of a sensor onto `layout` → (T, B) float32.
+
+    Source beam j points at angle_min + j * angle_increment (any multiple of 2 pi off is
+    fine). Target beam k owns the sector layout.angles[k] +- s/2, s = the layout's spacing,
+    and reads the minimum valid return (`valid_returns`) among the source beams pointing
+    into that sector, the nearest obstacle being what an occupancy grid must not miss. A
+    target sector that no source beam points into (a source sparser than the target) takes
+    the source beam whose own footprint (its angle +- angle_increment / 2) contains the
+    target's direction. Invalid readings, and target beams outside the sensor's field of
+    view, read layout.max_range ("no return"); returns beyond it are clipped to it.
+    """
+    r = np.asarray(ranges, dtype=np.float32)
+    _check_sensor(r, float(angle_increment), layout)
+    n_src = r.shape[1]
+    targets = np.asarray(layout.angles, dtype=np.float64)
+    spacing = _layout_spacing(targets)
+    phi = angle_min + angle_increment * np.arange(n_src, dtype=np.float64)
+    tgt, dist = _nearest_target(phi, targets)
+    in_sector = dist <= 0.5 * spacing + 1e-12
+
+    # Footprint fallback: source beam j covers [phi_j - inc/2, phi_j + inc/2).
+    offset = np.mod(targets - angle_min + 0.5 * angle_increment, _TWO_PI)
+    j_foot = np.floor(offset / angle_increment).astype(np.int64)
+    in_fov = j_foot < n_src
+    if not (in_sector.any() or in_fov.any()):
+        raise RecordingError(
+            f"the sensor's beams ({math.degrees(phi[0]):.1f} to {math.degrees(phi[-1]):.1f} deg)"
+            " fall into no beam of the target layout"
+        )
+
+    inf = np.float32(np.inf)
+    masked = np.where(valid_returns(r, range_min, range_max), r, inf)
+    out = np.full((r.shape[0], targets.shape[0]), inf, dtype=np.float32)
+    src = np.flatnonzero(in_sector)
+    if src.size:
+        order = src[np.argsort(tgt[src], kind="stable")]
+        owners, starts = np.unique(tgt[order], return_index=True)
+        out[:, owners] = np.minimum.reduceat(masked[:, order], starts, axis=1)
+    has_sector = np.zeros(targets.shape[0], dtype=bool)
+    has_sector[tgt[src]] = True
+    fallback = np.flatnonzero(~has_sector & in_fov)
+    out[:, fallback] = masked[:, j_foot[fallback]]
+    return np.minimum(out, np.float32(layout.max_range))
+
+
+def resample_times(
+    stamps: np.ndarray, *, rate_hz: float = 10.0, mode: str = "latest"
+) -> tuple[np.ndarray, np.ndarray]:
+    """Pick one sample per tick of a fixed-rate clock started at the first stamp.
+
+    stamps (T,) float64 seconds, in any order, duplicates allowed. Ticks are
+    t0 + k / rate_hz for k = 0..K, t0 = min(stamps), the last tick at or before max(stamps);
+    a sample within 1 us of a tick counts as on it.
+    mode "latest": the latest sample at or before each tick (causal; among equal stamps the
+    one that comes last in `stamps`). mode "nearest": the nearest sample within half a
+    period, -1 where there is none (mask those ticks before indexing with the result).
+
+    Returns (ticks (K+1,) float64, index (K+1,) int64 into `stamps`); apply `index` to any
+    per-sample array (ranges[index]). Empty stamps give two empty arrays.
+    """
+    s = np.asarray(stamps, dtype=np.float64)
+    if s.ndim != 1 or not np.isfinite(s).all():
+        raise ValueError(f"stamps must be a finite (T,) array, got shape {s.shape}")
+    if not (math.isfinite(rate_hz) and rate_hz > 0):
+        raise ValueError(f"rate_hz must be finite and > 0, got {rate_hz!r}")
+    if mode not in ("latest", "nearest"):
+        raise ValueError(f"mode must be 'latest' or 'nearest', got {mode!r}")
+    if s.size == 0:
+        return np.zeros(0), np.zeros(0, dtype=np.int64)
+    order = np.argsort(s, kind="stable")
+    ss = s[order]
+    count = int(math.floor((ss[-1] - ss[0] + _TICK_SLACK) * rate_hz)) + 1
+    ticks = ss[0] + np.arange(count, dtype=np.float64) / rate_hz
+    latest = np.searchsorted(ss, ticks + _TICK_SLACK, side="right") - 1
+    if mode == "latest":
+        return ticks, order[latest]
+    nxt = np.minimum(latest + 1, ss.size - 1)
+    # Among equal stamps take the last one, as "latest" does.
+    nxt = np.searchsorted(ss, ss[nxt], side="right") - 1
+    take_next = np.abs(ss[nxt] - ticks) < np.abs(ss[latest] - ticks)
+    pick = np.where(take_next, nxt, latest)
+    ok = np.abs(ss[pick] - ticks) <= 0.5 / rate_hz + _TICK_SLACK
+    return ticks, np.where(ok, order[pick], -1)
+
+
+def interpolate_poses(stamps: np.ndarray, poses: np.ndarray, query: np.ndarray) -> np.ndarray:
+    """Poses (T, 3) x, y, theta at times `stamps` (T,), evaluated at `query` (Q,) → (Q, 3).
+
+    Linear in x and y, along the shorter arc in theta (result wrapped to [-pi, pi)). Stamps
+    may be unsorted; of duplicated stamps the last sample wins. Queries outside the stamps
+    hold the first or last pose (no extrapolation).
+    """
+    s = np.asarray(stamps, dtype=np.float64)
+    p = np.asarray(poses, dtype=np.float64)
+    q = np.asarray(query, dtype=np.float64)
+    if s.ndim != 1 or s.size == 0 or p.shape != (s.size, 3):
+        raise ValueError(f"need stamps (T,) with T >= 1 and poses (T, 3), got {s.shape}, {p.shape}")
+    order = np.argsort(s, kind="stable")
+    s, p = s[order], p[order]
+    keep = np.append(s[1:] != s[:-1], True)
+    s, p = s[keep], p[keep]
+    theta = np.unwrap(p[:, 2])
+    cols = [np.interp(q, s, p[:, 0]), np.interp(q, s, p[:, 1]), np.interp(q, s, theta)]
+    out = np.stack(cols, axis=-1)
+    out[..., 2] = wrap_angle(out[..., 2])
+    return out
