@@ -23,14 +23,24 @@ TINY = ["scale=smoke", "scale.dataset.steps=30"]
 
 def tiny_config(**kw):
     env = load_scenario("train", num_pedestrians=[10, 12], max_steps=10**9)
-    base = dict(env=env, collect=CollectConfig(), episodes={"train": 3, "test": 1}, steps=30,
-                episodes_per_shard=1, seed=5)
+    base = dict(
+        env=env,
+        collect=CollectConfig(),
+        episodes={"train": 3, "test": 1},
+        steps=30,
+        episodes_per_shard=1,
+        seed=5,
+    )
     return DatasetConfig(**{**base, **kw})
 
 
 def cli(*args, timeout=600):
-    return subprocess.run([sys.executable, "-m", "coopuq.data.cli", *args],
-                          capture_output=True, text=True, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "coopuq.data.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
 
 
 def shard_hashes(root):
@@ -46,8 +56,10 @@ def built(tmp_path_factory):
 
 def test_round_trip_contents(built):
     out, index = built
-    assert index["splits"] == {"train": {"episodes": 3, "samples": 3 * 3 * 21},
-                               "test": {"episodes": 1, "samples": 3 * 21}}
+    assert index["splits"] == {
+        "train": {"episodes": 3, "samples": 3 * 3 * 21},
+        "test": {"episodes": 1, "samples": 3 * 21},
+    }
     reader = ShardReader(out / "train-00000.h5")
     ep = reader.episode(0)
     assert ep.scans.shape == (30, 3, 720) and ep.scans.dtype == np.float32
@@ -57,9 +69,11 @@ def test_round_trip_contents(built):
     np.testing.assert_allclose(np.diff(ep.timestamps), 0.1)
     # the recorded scan is what the LiDAR kernel sees from the recorded pose and world
     from coopuq.sim.lidar import beam_angles, polygon_segments, raycast, rectangle_segments
+
     t = 17
-    segs = np.concatenate([rectangle_segments(ep.world.width, ep.world.height),
-                           polygon_segments(ep.world.obstacles)])
+    segs = np.concatenate(
+        [rectangle_segments(ep.world.width, ep.world.height), polygon_segments(ep.world.obstacles)]
+    )
     circles = np.concatenate([ep.world.human_legs[t].reshape(-1, 3), ep.robot_disks(t)])
     angles = ep.poses[t, :, 2:3] + beam_angles(720)[None]
     again = raycast(ep.poses[t, :, :2], angles, segs, circles, 7.0)
@@ -88,12 +102,22 @@ def test_different_seed_different_data(built, tmp_path):
 
 def test_kill_and_resume_gives_the_uninterrupted_dataset(tmp_path):
     out = tmp_path / "killed"
-    args = [*TINY, "scale.dataset.episodes.train=6", "scale.dataset.episodes.test=0", "seed=9",
-            "workers=1", f"out={out}"]
-    proc = subprocess.Popen([sys.executable, "-m", "coopuq.data.cli", "build", *args],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    args = [
+        *TINY,
+        "scale.dataset.episodes.train=6",
+        "scale.dataset.episodes.test=0",
+        "seed=9",
+        "data.workers=1",
+        f"out={out}",
+    ]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "coopuq.data.cli", "build", *args],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     deadline = time.time() + 300
     while time.time() < deadline and len(list(out.glob("train-*.h5"))) < 2:
+        assert proc.poll() is None, "the build ended before it could be killed"
         time.sleep(0.05)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
@@ -158,6 +182,7 @@ def test_verify_finds_missing_extra_and_bad_values(built, tmp_path):
         f["episodes/00000/scans"][0, 0, 0] = 50.0
     index = json.loads((bad3 / "index.json").read_text())
     from coopuq.data.shards import file_sha256
+
     for e in index["shards"]:
         e["sha256"] = file_sha256(bad3 / e["file"])
     (bad3 / "index.json").write_text(json.dumps(index))

@@ -8,3 +8,6 @@ dataset:
   episodes: {train: 308, test: 26}
   steps: 400
   episodes_per_shard: 8
+predictor: paper
+train: {max_steps: 100000, batch_size: 64, val_every: 5000, val_windows: 4096}
+eval: {windows: 1000000, batch_size: 64, samples: 16, fps_windows: 200, fps_repeats: 3, bandwidth_steps: 400}

@@ -33,21 +33,21 @@ def _compose_build(overrides: list[str]):
         raise ValueError(str(err).splitlines()[0]) from err
 
 
-def dataset_config_from(data: dict):
-    """The typed DatasetConfig (and out dir, workers) from a composed `dataset` config."""
+def dataset_config_from(scale: dict, data: dict, seed: int):
+    """The typed DatasetConfig from the `scale` and `data` config groups."""
     from coopuq.data.build import DatasetConfig
     from coopuq.data.collect import CollectConfig
     from coopuq.sim.scenarios import load_scenario
 
-    sizes = data["scale"].get("dataset") or {}
+    sizes = scale.get("dataset") or {}
     try:
         collect = CollectConfig(
             **{k: tuple(v) if isinstance(v, list) else v for k, v in data["collect"].items()}
         )
     except TypeError as err:
-        raise ValueError(f"bad collect config: {err}") from err
+        raise ValueError(f"bad data.collect config: {err}") from err
     env = load_scenario(data["scenario"], max_steps=10**9, **(data.get("env") or {}))
-    cfg = DatasetConfig(
+    return DatasetConfig(
         env=env,
         collect=collect,
         episodes=dict(sizes.get("episodes", {})),
@@ -55,16 +55,17 @@ def dataset_config_from(data: dict):
         episodes_per_shard=int(sizes.get("episodes_per_shard", 4)),
         past=int(data["window"]["past"]),
         future=int(data["window"]["future"]),
-        seed=int(data["seed"]),
+        seed=int(seed),
     )
-    return cfg, Path(data["out"]), int(data["workers"])
 
 
 def cmd_build(args) -> int:
     from coopuq.data.build import build_dataset
 
-    cfg, out, workers = dataset_config_from(_compose_build(args.overrides))
-    index = build_dataset(cfg, out, workers=workers)
+    data = _compose_build(args.overrides)
+    cfg = dataset_config_from(data["scale"], data["data"], data["seed"])
+    out = Path(data["out"])
+    index = build_dataset(cfg, out, workers=int(data["data"]["workers"]))
     for split, s in index["splits"].items():
         print(f"{split:5s} {s['episodes']:5d} episodes {s['samples']:9d} samples")
     print(f"dataset {out}")

@@ -40,6 +40,8 @@ class WindowConfig:
     past: int = 5  # τ
     future: int = 5  # h
     delay: int = 0  # steps of neighbour staleness (2 = 200 ms)
+    max_delay: int | None = None  # > delay: a delay drawn per window in [delay, max_delay]
+    neighbor_windows: bool | None = None  # neighbours' own windows (default: late, middle)
     pose_noise: float = 0.0  # m, std of the noise on shared positions
     heading_noise: float = 0.0  # rad, std of the noise on shared headings
     comm_radius: float = 7.0
@@ -54,6 +56,14 @@ class WindowConfig:
             raise ValueError(f"fusion must be one of {FUSION_MODES}, got {self.fusion!r}")
         if self.past < 1 or self.future < 1 or self.delay < 0:
             raise ValueError("past and future must be >= 1 and delay >= 0")
+        if self.max_delay is not None and self.max_delay < self.delay:
+            raise ValueError(f"max_delay {self.max_delay} < delay {self.delay}")
+
+    @property
+    def with_neighbor_windows(self) -> bool:
+        if self.neighbor_windows is None:
+            return self.fusion in ("late", "middle")
+        return self.neighbor_windows and self.fusion != "none"
 
 
 @njit(cache=True)
@@ -248,30 +258,42 @@ class WindowDataset(torch.utils.data.Dataset):
             )
         return out
 
+    def _input(self, ep, cache, i: int, t: int, delay: int, rng) -> np.ndarray:
+        """(τ, S, S) robot i's input window at t: own scans, plus neighbours' for early."""
+        _, _, cos_a, sin_a, max_range = cache
+        sources = [(i, 0)]
+        if self.cfg.fusion == "early":
+            sources += [(j, delay) for j in self.neighbours(ep, i, t - delay)]
+        return self._grids(ep, cos_a, sin_a, max_range, sources, (t, i), rng, mask_robot=i)
+
     def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
         c = self.cfg
         s, e, i, t = (int(v) for v in self.items[index])
-        ep, gt, cos_a, sin_a, max_range = self._episode(s, e)
+        cache = self._episode(s, e)
+        ep, gt, cos_a, sin_a, max_range = cache
         rng = np.random.default_rng([self.seed, index])
-        t_sent = t - c.delay
+        delay = c.delay
+        if c.max_delay is not None and c.max_delay > c.delay:
+            delay = int(rng.integers(c.delay, c.max_delay + 1))
+        t_sent = t - delay
         nbrs = self.neighbours(ep, i, t_sent) if c.fusion != "none" else []
-        sources = [(i, 0)] + ([(j, c.delay) for j in nbrs] if c.fusion == "early" else [])
-        past = self._grids(ep, cos_a, sin_a, max_range, sources, (t, i), rng, mask_robot=i)
         ref = ep.poses[t, i]
         rel_past = np.array([_pose_in(ep.poses[u, i], ref) for u in range(t - c.past + 1, t + 1)])
         item = {
-            "past": past,
+            "past": self._input(ep, cache, i, t, delay, rng),
             "future": self._labels(ep, gt, cos_a, sin_a, max_range, i, t),
             "poses": rel_past.astype(np.float32),
             "index": np.array([s, e, i, t], np.int64),
+            "delay": np.array(delay, np.int64),
         }
         k = c.max_neighbors
         n_pose = np.zeros((k, 3), np.float32)
         n_mask = np.zeros(k, np.float32)
-        if c.fusion in ("late", "middle"):
+        if c.with_neighbor_windows:
             n_past = np.zeros((k, c.past, c.size, c.size), np.float32)
             for slot, j in enumerate(nbrs):
-                n_past[slot] = self._grids(ep, cos_a, sin_a, max_range, [(j, 0)], (t_sent, j), rng)
+                # what neighbour j itself would have fed its predictor at the time it sent
+                n_past[slot] = self._input(ep, cache, j, t_sent, delay, rng)
             item["neighbor_past"] = n_past
         for slot, j in enumerate(nbrs):
             n_pose[slot] = _pose_in(self._noisy(ep.poses[t_sent, j], rng), ref)

@@ -22,7 +22,6 @@ class ScaleConfig:
     episodes: int = 20
     max_steps: int = 400
     render_size: int = 480
-    dataset: dict = field(default_factory=dict)  # sizes for `coopuq-dataset build`
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,3 @@
+# No cooperation: the SOGMP++ baseline on the robot's own scans.
+mode: none
+aggregates: [none]

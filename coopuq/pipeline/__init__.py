@@ -1,0 +1,1 @@
+"""Stage orchestration: cached, locked artifacts (datasets, predictor checkpoints)."""

@@ -1,0 +1,1 @@
+"""Result tables (Markdown, CSV, LaTeX) and figures from run directories."""

@@ -1,0 +1,218 @@
+"""Artifacts, checkpoints, NaN handling, Table I assembly, and a smoke sweep end to end."""
+
+import csv
+import io
+import json
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import pytest
+import torch
+
+from coopuq.data.build import DatasetConfig, build_dataset
+from coopuq.data.collect import CollectConfig
+from coopuq.data.windows import WindowConfig
+from coopuq.lit.module import CheckpointMismatchError, NonFiniteLossError, load_predictor
+from coopuq.lit.train import TrainConfig, train_predictor
+from coopuq.models.cooperative import CooperativePredictor
+from coopuq.models.sogmp import PredictorConfig
+from coopuq.pipeline.artifacts import ArtifactStore, artifact_key
+from coopuq.report.table1 import csv_text, latex, markdown, rows
+from coopuq.sim.scenarios import load_scenario
+
+
+def test_artifacts_are_built_once_even_when_asked_concurrently(tmp_path):
+    store = ArtifactStore(tmp_path)
+    key = artifact_key("thing", {"a": 1})
+    assert key == artifact_key("thing", {"a": 1}) != artifact_key("thing", {"a": 2})
+    builds = []
+
+    def build(d: Path):
+        builds.append(1)
+        (d / "x").write_text("done")
+
+    threads = [
+        threading.Thread(target=store.get_or_build, args=(key, {"a": 1}, build)) for _ in range(4)
+    ]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert builds == [1] and (store.path(key) / "x").read_text() == "done"
+
+
+def test_an_interrupted_build_is_redone(tmp_path):
+    store = ArtifactStore(tmp_path)
+
+    def boom(d: Path):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        store.get_or_build("k", {}, boom)
+    assert not store.is_done("k")
+    store.get_or_build("k", {}, lambda d: (d / "ok").write_text("1"))
+    assert store.is_done("k")
+
+
+@pytest.fixture(scope="module")
+def tiny_data(tmp_path_factory):
+    out = tmp_path_factory.mktemp("pipe") / "ds"
+    env = load_scenario("train", num_pedestrians=[10, 10], max_steps=10**9)
+    cfg = DatasetConfig(
+        env=env,
+        collect=CollectConfig(),
+        episodes={"train": 1, "test": 1},
+        steps=20,
+        episodes_per_shard=1,
+        seed=1,
+    )
+    build_dataset(cfg, out, workers=1, progress=False)
+    return out
+
+
+def _train(root, out, lr=1e-3, steps=2):
+    cfg = TrainConfig(
+        max_steps=steps,
+        batch_size=4,
+        lr=lr,
+        val_every=steps,
+        val_windows=4,
+        logger="none",
+        progress=False,
+        accelerator="cpu",
+    )
+    return train_predictor(
+        root, out, PredictorConfig.smoke(), "none", WindowConfig(fusion="none"), cfg, seed=0
+    )
+
+
+def test_checkpoint_round_trip_and_mismatch(tiny_data, tmp_path):
+    ckpt = _train(tiny_data, tmp_path / "m")
+    module = load_predictor(ckpt, PredictorConfig.smoke(), "none")
+    # a late-fusion predictor runs the very same backbone
+    late = CooperativePredictor(PredictorConfig.smoke(), "late", "max")
+    late.load_state_dict(module.model.state_dict())
+    with pytest.raises(CheckpointMismatchError, match="hidden: checkpoint 4, config 8"):
+        load_predictor(ckpt, PredictorConfig.smoke(hidden=8), "none")
+    with pytest.raises(CheckpointMismatchError, match="fusion: checkpoint 'none', config 'early'"):
+        load_predictor(ckpt, PredictorConfig.smoke(), "early")
+    with pytest.raises(FileNotFoundError):
+        load_predictor(tmp_path / "nope.ckpt", PredictorConfig.smoke(), "none")
+
+
+def test_nan_loss_stops_training_with_a_message(tiny_data, tmp_path, monkeypatch):
+    from coopuq.models import sogmp
+
+    real = sogmp.SOGMPPredictor.forward
+
+    def poisoned(self, *args, **kwargs):
+        out = real(self, *args, **kwargs)
+        if "loss" in out:
+            out["loss"] = out["loss"] * torch.tensor(float("nan"))
+        return out
+
+    monkeypatch.setattr(sogmp.SOGMPPredictor, "forward", poisoned)
+    with pytest.raises(NonFiniteLossError, match="training loss became nan at step 0"):
+        _train(tiny_data, tmp_path / "nan")
+
+
+def _fake_job(fusion, aggregate, ssim, seed=0):
+    cond = {
+        m: {"mean": [v, v - 0.05], "std": [0.0, 0.0]}
+        for m, v in (("ssim", ssim), ("wmse", 0.1), ("iou", ssim - 0.2))
+    }
+    conds = {"no_delay": cond}
+    if fusion != "none":
+        conds |= {"delay": cond, "noise": cond}
+    return {
+        "job": "predict",
+        "fusion": fusion,
+        "seed": seed,
+        "rows": [
+            {
+                "cooperation": fusion,
+                "aggregate": aggregate,
+                "conditions": conds,
+                "fps": 50.0,
+                "fps_std": 1.0,
+                "bandwidth_MBps": None if fusion == "none" else 0.01,
+            }
+        ],
+    }
+
+
+def test_table1_rows_order_paper_columns_and_seed_std():
+    jobs = [
+        _fake_job("early", "none", 0.8),
+        _fake_job("none", "none", 0.7),
+        _fake_job("none", "none", 0.6, seed=1),
+        _fake_job("late", "max", 0.75),
+    ]
+    table = rows(jobs)
+    assert [(r["fusion"], r["horizon"]) for r in table] == [
+        ("none", 1),
+        ("none", 2),
+        ("late", 1),
+        ("late", 2),
+        ("early", 1),
+        ("early", 2),
+    ]
+    none1 = table[0]
+    assert none1["ours"]["ssim"][0] == pytest.approx(0.65)
+    assert none1["ours"]["ssim"][1] == pytest.approx(0.0707106, rel=1e-4)  # std over 2 jobs
+    assert none1["paper"]["ssim"] == (0.73, 0.00)
+    md = markdown(table)
+    assert "| SOGMP++ | No cooperation | 1 | 0.65 ± 0.07 | 0.73 |" in md
+    parsed = list(csv.DictReader(io.StringIO(csv_text(table))))
+    assert parsed[4]["fusion"] == "early" and float(parsed[4]["ssim"]) == pytest.approx(0.8)
+    assert parsed[4]["ssim_paper"] == "0.9"
+    tex = latex(table)
+    assert r"\toprule" in tex and "0.80 (0.90)" in tex
+
+
+@pytest.mark.slow
+def test_smoke_sweep_writes_table1(tmp_path):
+    sweep = tmp_path / "sweep"
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "coopuq.run",
+            "-m",
+            "fusion=early,late,none",
+            "scale=smoke",
+            f"cache_dir={tmp_path / 'cache'}",
+            f"hydra.sweep.dir={sweep}",
+            "train.progress=false",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=1800,
+    )
+    assert r.returncode == 0, r.stderr[-3000:]
+    md = (sweep / "table1.md").read_text()
+    for name in (
+        "SOGMP++",
+        "Late fusion (max)",
+        "Late fusion (uncertainty)",
+        "Early fusion",
+        "Early + uncertainty fusion",
+    ):
+        assert name in md
+    assert (sweep / "table1.csv").is_file() and (sweep / "table1.tex").is_file()
+    assert (sweep / "fig4.png").stat().st_size > 10_000
+    jobs = [json.loads(p.read_text()) for p in sweep.rglob("metrics.json")]
+    assert {j["fusion"] for j in jobs} == {"early", "late", "none"}
+    # none and late share one trained checkpoint; one dataset for all
+    assert len({j["dataset"] for j in jobs}) == 1
+    ckpt = {j["fusion"]: j["checkpoint"] for j in jobs}
+    assert ckpt["none"] == ckpt["late"] != ckpt["early"]
+    r = subprocess.run(
+        [sys.executable, "-m", "coopuq.report", str(sweep), "--no-figure"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0 and "table1.md" in r.stdout
