@@ -1,6 +1,7 @@
 # One command sets up and runs the main job, one sets up and runs the tests:
-#   make demo     # venv + install + `python -m coopuq.run` at the default (demo) scale
+#   make demo     # venv + install + the Table I sweep at the default (demo) scale (~20 min)
 #   make test     # venv + install + the test suite
+#   make episode  # venv + install + simulate and render test-scenario episodes
 # TORCH picks the PyTorch build installed before the project (a CPU build by default).
 PYTHON ?= python3
 VENV   ?= .venv
@@ -8,7 +9,7 @@ TORCH  ?= torch==2.13.0
 PY      = $(VENV)/bin/python
 STAMP   = $(VENV)/.coopuq-installed
 
-.PHONY: setup demo test test-all lint bench clean
+.PHONY: setup demo episode test test-all lint bench clean
 
 setup: $(STAMP)
 
@@ -20,7 +21,10 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: setup
-	$(PY) -m coopuq.run
+	$(PY) -m coopuq.run -m fusion=early,late,none
+
+episode: setup
+	$(PY) -m coopuq.run job=episodes
 
 test: setup
 	$(PY) -m pytest -q
@@ -35,6 +39,9 @@ lint: setup
 bench: setup
 	$(PY) benchmarks/bench_env.py
 	$(PY) benchmarks/bench_lidar.py
+	$(PY) benchmarks/bench_ogm.py
+	$(PY) benchmarks/bench_data.py
+	$(PY) benchmarks/bench_predictor.py
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache .ruff_cache dist build

@@ -35,6 +35,7 @@ train:
   num_workers: 0
   accelerator: auto
   devices: 1             # > 1 GPUs: Lightning DDP
+  progress: true         # the training progress bar
 eval:
   seeds: [0]
   delay: 2               # the paper's 200 ms
@@ -46,12 +47,9 @@ hydra:
     dir: runs/${now:%Y-%m-%d}/${now:%H-%M-%S}
   sweep:
     dir: runs/multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
-    subdir: ${hydra.job.num}-${hydra.job.override_dirname}
+    subdir: ${hydra.job.num}-${job}-${fusion.mode}
   job:
     chdir: false
-    config:
-      override_dirname:
-        exclude_keys: [scale, seed, experiment]
   callbacks:
     table1:
       _target_: coopuq.report.callback.Table1Callback

@@ -80,6 +80,7 @@ def test_round_trip_contents(built):
     np.testing.assert_allclose(again, ep.scans[t], atol=2e-3)  # legs stored as float32
     attrs = reader.attrs
     assert attrs["schema_version"] == 1 and attrs["split"] == "train" and attrs["seed"] == 5
+    assert attrs["scenario"] == "train" and attrs["coopuq_version"] == "0.1.0"
     assert json.loads(attrs["config"])["steps"] == 30
     reader.close()
     assert verify(out) == []

@@ -172,7 +172,6 @@ def test_table1_rows_order_paper_columns_and_seed_std():
     assert r"\toprule" in tex and "0.80 (0.90)" in tex
 
 
-@pytest.mark.slow
 def test_smoke_sweep_writes_table1(tmp_path):
     sweep = tmp_path / "sweep"
     r = subprocess.run(

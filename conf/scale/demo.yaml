@@ -4,9 +4,9 @@ episodes: 20
 max_steps: 400
 render_size: 480
 dataset:
-  episodes: {train: 48, test: 8}
+  episodes: {train: 32, test: 6}
   steps: 400
   episodes_per_shard: 4
 predictor: demo
-train: {max_steps: 1500, batch_size: 32, max_time_s: 240, val_every: 500, val_windows: 256}
-eval: {windows: 1500, batch_size: 32, samples: 4, fps_windows: 30, fps_repeats: 3, bandwidth_steps: 100}
+train: {max_steps: 600, batch_size: 32, max_time_s: 200, val_every: 200, val_windows: 64}
+eval: {windows: 300, batch_size: 32, samples: 4, fps_windows: 20, fps_repeats: 3, bandwidth_steps: 50}
