@@ -102,6 +102,7 @@ def build_shard(task: ShardTask, cfg: DatasetConfig, out: Path) -> Path:
         "shard": task.shard,
         "source": "sim",
         "labels": LABELS_WORLD,
+        "scenario": cfg.env.scenario,
         "dt": cfg.env.dt,
         "robot_radius": cfg.env.robot.radius,
         "seed": cfg.seed,
