@@ -24,7 +24,7 @@ def run(args, cwd, **kw):
 
 def test_main_job_renders_and_reports(tmp_path):
     out = tmp_path / "job"
-    r = run(["scale=smoke", "seed=4", f"hydra.run.dir={out}"], cwd=tmp_path)
+    r = run(["job=episodes", "scale=smoke", "seed=4", f"hydra.run.dir={out}"], cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert "episode 0: events" in r.stdout and "SR" in r.stdout
     metrics = json.loads((out / "metrics.json").read_text())
@@ -39,7 +39,10 @@ def test_main_job_renders_and_reports(tmp_path):
 def test_same_seed_same_metrics(tmp_path):
     a, b = tmp_path / "a", tmp_path / "b"
     for d in (a, b):
-        r = run(["scale=smoke", "render.enabled=false", f"hydra.run.dir={d}"], cwd=tmp_path)
+        r = run(
+            ["job=episodes", "scale=smoke", "render.enabled=false", f"hydra.run.dir={d}"],
+            cwd=tmp_path,
+        )
         assert r.returncode == 0, r.stderr
     ma, mb = (json.loads((d / "metrics.json").read_text()) for d in (a, b))
     assert ma == mb
@@ -54,7 +57,9 @@ def test_same_seed_same_metrics(tmp_path):
     ],
 )
 def test_bad_values_give_one_line_and_exit_2(tmp_path, override, needle):
-    r = run(["scale=smoke", override, f"hydra.run.dir={tmp_path / 'x'}"], cwd=tmp_path)
+    r = run(
+        ["job=episodes", "scale=smoke", override, f"hydra.run.dir={tmp_path / 'x'}"], cwd=tmp_path
+    )
     assert r.returncode == 2
     lines = [ln for ln in r.stderr.strip().splitlines() if ln.strip()]
     assert lines[-1].startswith("coopuq: error:") and needle in lines[-1]
@@ -114,3 +119,20 @@ def test_wheel_ships_the_configs(tmp_path):
     r = run(["--cfg", "job"], cwd=tmp_path, env=env)
     assert r.returncode == 0, r.stderr
     assert "num_pedestrians" in r.stdout
+
+
+@pytest.mark.parametrize(
+    "overrides, needle",
+    [
+        (["fusion=early", "fusion.aggregates=[max]"], "fusion=early supports aggregate in"),
+        (["scale.predictor=huge"], "scale.predictor must be smoke, demo or paper"),
+        (["job=dance"], "job must be predict or episodes"),
+    ],
+)
+def test_bad_predict_job_values(tmp_path, overrides, needle):
+    r = run(
+        ["scale=smoke", *overrides, f"cache_dir={tmp_path}", f"hydra.run.dir={tmp_path / 'x'}"],
+        cwd=tmp_path,
+    )
+    assert r.returncode == 2, r.stderr[-2000:]
+    assert needle in r.stderr.strip().splitlines()[-1] and "Traceback" not in r.stderr
