@@ -29,7 +29,6 @@ render:
 
 # job=predict (sizes come from scale.train / scale.eval)
 train:
-  lr: 0.002
   max_delay: 2           # neighbour data 0-2 steps stale during training (delay augmentation)
   logger: csv            # csv, wandb (offline unless WANDB_MODE=online) or none
   num_workers: 0

@@ -8,5 +8,5 @@ dataset:
   steps: 400
   episodes_per_shard: 4
 predictor: demo
-train: {max_steps: 600, batch_size: 32, max_time_s: 200, val_every: 200, val_windows: 64}
+train: {max_steps: 2000, batch_size: 16, max_time_s: 320, lr: 0.003, val_every: 400, val_windows: 64}
 eval: {windows: 300, batch_size: 32, samples: 4, fps_windows: 20, fps_repeats: 3, bandwidth_steps: 50}

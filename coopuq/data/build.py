@@ -148,7 +148,7 @@ def _shard_is_complete(path: Path, chash: str) -> bool:
         reader.close()
 
 
-def _write_json(path: Path, data: dict) -> None:
+def write_json_atomic(path: Path, data: dict) -> None:
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     tmp.write_text(json.dumps(data, indent=2, sort_keys=True))
     os.replace(tmp, path)
@@ -167,7 +167,7 @@ def _prepare(out: Path, cfg: DatasetConfig) -> str:
                 f"(hash {previous}, now {chash}); choose another out= or delete it"
             )
     else:
-        _write_json(
+        write_json_atomic(
             manifest,
             {
                 "config": cfg.to_dict(),
@@ -224,5 +224,5 @@ def build_dataset(cfg: DatasetConfig, out: Path, workers: int = 1, progress: boo
             for s in cfg.episodes
         },
     }
-    _write_json(out / INDEX, index)
+    write_json_atomic(out / INDEX, index)
     return index

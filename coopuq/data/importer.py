@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from coopuq import __version__
-from coopuq.data.build import INDEX, _write_json, shard_entry
+from coopuq.data.build import INDEX, shard_entry, write_json_atomic
 from coopuq.data.recordings import read_odometry, read_scans, read_tf_poses
 from coopuq.data.resample import interpolate_poses, resample_beams, resample_times
 from coopuq.data.scan_matching import scan_match_trajectory
@@ -141,7 +141,7 @@ def import_recording(path: Path, out: Path, opts: ImportOptions = ImportOptions(
             "shards": [entry],
             "splits": {opts.split: {"episodes": 1, "samples": entry["samples"]}},
         }
-        _write_json(tmp / INDEX, index)
+        write_json_atomic(tmp / INDEX, index)
         if out.exists():
             out.rmdir()
         os.replace(tmp, out)
