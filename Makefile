@@ -2,10 +2,12 @@
 #   make demo     # venv + install + the Table I sweep at the default (demo) scale (~20 min)
 #   make test     # venv + install + the test suite
 #   make episode  # venv + install + simulate and render test-scenario episodes
-# TORCH picks the PyTorch build installed before the project (a CPU build by default).
+# TORCH picks the PyTorch build installed before the project (a CPU build by default);
+# ARGS adds Hydra overrides, e.g. `make demo ARGS=scale=smoke`.
 PYTHON ?= python3
 VENV   ?= .venv
 TORCH  ?= torch==2.13.0
+ARGS   ?=
 PY      = $(VENV)/bin/python
 STAMP   = $(VENV)/.coopuq-installed
 
@@ -21,10 +23,10 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: setup
-	$(PY) -m coopuq.run -m fusion=early,late,none
+	$(PY) -m coopuq.run -m fusion=early,late,none $(ARGS)
 
 episode: setup
-	$(PY) -m coopuq.run job=episodes
+	$(PY) -m coopuq.run job=episodes $(ARGS)
 
 test: setup
 	$(PY) -m pytest -q
