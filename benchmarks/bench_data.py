@@ -10,7 +10,6 @@ early-fusion windows/s per core).
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import tempfile
 import time
@@ -19,6 +18,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
+from _common import pin_to_one_core  # noqa: E402
 
 from coopuq.data.build import DatasetConfig, build_dataset  # noqa: E402
 from coopuq.data.collect import CollectConfig  # noqa: E402
@@ -32,8 +32,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=400)
     parser.add_argument("--windows", type=int, default=3000)
     args = parser.parse_args()
-    if hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+    pin_to_one_core()
     env = load_scenario("train", num_pedestrians=[10, 15], max_steps=10**9)
     cfg = DatasetConfig(
         env=env,

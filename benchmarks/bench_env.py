@@ -18,6 +18,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
+from _common import pin_to_one_core  # noqa: E402
 
 from coopuq.sim import parallel_env  # noqa: E402
 
@@ -62,8 +63,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=10_000)
     args = parser.parse_args()
-    if hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+    pin_to_one_core()
     r = run(args.steps)
     total = r["step_time"] + r["reset_time"]
     print("test scenario, 3 robots, 10 pedestrians, 720 beams, random actions, one core")

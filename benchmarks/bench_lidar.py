@@ -10,17 +10,17 @@ The kernels are single-threaded (no numba parallelism); the process is pinned to
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
 import sys
 import time
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
 if __package__ is None:  # run as a script from a checkout: make the repository importable
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from _common import pin_to_one_core, time_call  # noqa: E402
 
 from coopuq.sim.lidar import (  # noqa: E402
     beam_angles,
@@ -35,15 +35,6 @@ NUM_BEAMS = 720
 MAX_RANGE = 7.0
 ROBOT_RADIUS = 0.2
 LEG_RADIUS = 0.07
-
-
-def pin_to_one_core() -> str:
-    """Restrict this process to a single CPU where the OS allows it."""
-    if hasattr(os, "sched_setaffinity"):
-        cpu = min(os.sched_getaffinity(0))
-        os.sched_setaffinity(0, {cpu})
-        return f"pinned to CPU {cpu}"
-    return "not pinned (no sched_setaffinity)"
 
 
 def _convex_polygon(rng: np.random.Generator, centre: np.ndarray) -> np.ndarray:
@@ -112,18 +103,6 @@ def numpy_raycast(
     t_circ = np.where((h >= 0) & (b > 0) & (disc >= 0), t_circ, np.inf)
     nearest = np.minimum(t_seg.min(axis=2, initial=np.inf), t_circ.min(axis=2, initial=np.inf))
     return np.minimum(nearest, max_range).astype(np.float32)
-
-
-def time_call(fn: Callable[[], object], calls: int, warmup: int = 20) -> list[float]:
-    """Wall-clock seconds of each of `calls` calls after `warmup` untimed ones."""
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(calls):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return times
 
 
 def main() -> None:

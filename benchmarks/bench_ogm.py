@@ -17,17 +17,17 @@ The kernels are single-threaded (no numba parallelism); the process is pinned to
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
 import sys
 import time
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
 if __package__ is None:  # run as a script from a checkout: make the repository importable
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from _common import pin_to_one_core, time_call  # noqa: E402
 
 from coopuq.geometry import transform_points  # noqa: E402
 from coopuq.ogm import GroundTruthRasterizer, rasterize, scan_to_points, warp_grid  # noqa: E402
@@ -42,15 +42,6 @@ NUM_BEAMS = 720
 MAX_RANGE = 7.0
 ROBOT_RADIUS = 0.2
 LEG_RADIUS = 0.07
-
-
-def pin_to_one_core() -> str:
-    """Restrict this process to a single CPU where the OS allows it."""
-    if hasattr(os, "sched_setaffinity"):
-        cpu = min(os.sched_getaffinity(0))
-        os.sched_setaffinity(0, {cpu})
-        return f"pinned to CPU {cpu}"
-    return "not pinned (no sched_setaffinity)"
 
 
 def build_window(seed: int) -> dict[str, object]:
@@ -89,18 +80,6 @@ def build_window(seed: int) -> dict[str, object]:
     segments = layout_segments(layout)
     ranges = np.stack([scan(poses[f], NUM_BEAMS, segments, circles[f]) for f in range(FRAMES)])
     return {"layout": layout, "poses": poses, "circles": np.stack(circles), "ranges": ranges}
-
-
-def time_call(fn: Callable[[], object], calls: int, warmup: int = 50) -> list[float]:
-    """Wall-clock seconds of each of `calls` calls after `warmup` untimed ones."""
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(calls):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return times
 
 
 def main() -> None:
