@@ -181,7 +181,7 @@ def export_episode(root: Path, episode: int, out: Path, split: str | None = None
     ep, layout = find_episode(root, episode, split)
     ground_truth = None
     if ep.world is not None:
-        from coopuq.ogm import GroundTruthRasterizer, ground_truth_for_episode
+        from coopuq.ground_truth import GroundTruthRasterizer, ground_truth_for_episode
 
         raster = GroundTruthRasterizer(ep.world.width, ep.world.height, ep.world.obstacles)
 

@@ -29,7 +29,7 @@ from numba import njit
 
 from coopuq.data.schema import LABELS_SCANS, LABELS_WORLD, EpisodeData
 from coopuq.data.shards import ShardReader
-from coopuq.ogm import GroundTruthRasterizer
+from coopuq.ground_truth import GroundTruthRasterizer
 
 FUSION_MODES = ("none", "early", "late", "middle")
 
