@@ -21,13 +21,13 @@ from __future__ import annotations
 import argparse
 import statistics
 import sys
-import time
 from collections.abc import Callable
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import torch  # noqa: E402
+from _common import time_call  # noqa: E402
 from torch import Tensor  # noqa: E402
 
 from coopuq.fusion import entropy  # noqa: E402
@@ -55,14 +55,7 @@ class ReencodingSOGMP(SOGMPPredictor):
 
 
 def median_time(fn: Callable[[], object], repeats: int, warmup: int = 3) -> float:
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+    return statistics.median(time_call(fn, repeats, warmup))
 
 
 def random_batch(cfg: PredictorConfig, b: int, k: int, seed: int = 0) -> dict[str, Tensor]:

@@ -17,7 +17,6 @@ import torch
 from tqdm import tqdm
 
 from coopuq.comm import encode_features, encode_forecast, encode_scan
-from coopuq.data.shards import ShardReader
 from coopuq.data.windows import WindowConfig, WindowDataset
 from coopuq.metrics import ForecastMeter
 from coopuq.models.cooperative import CooperativePredictor
@@ -123,9 +122,7 @@ def measure_bandwidth(
     ds = WindowDataset(root, "test", dataclasses.replace(window, delay=0, max_delay=None))
     rows = np.flatnonzero((ds.items[:, 0] == 0) & (ds.items[:, 1] == 0) & (ds.items[:, 2] == 0))
     rows = rows[: cfg.bandwidth_steps]
-    reader = ShardReader(ds.root / ds.readers[0].path.name)
-    ep = reader.episode(reader.episode_keys()[0])
-    reader.close()
+    ep = ds._episode(0, 0)[0]  # the dataset's own cached copy of the split's first episode
     total = 0
     for k in rows:
         t = int(ds.items[k, 3])

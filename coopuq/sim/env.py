@@ -66,6 +66,7 @@ class CoopNavEnv(ParallelEnv):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.config, self.render_mode = config, render_mode
         self.possible_agents = robot_names(config.num_robots)
+        self._agent_index = {a: i for i, a in enumerate(self.possible_agents)}
         self.agents: list[str] = []
         self._seed = seed
         self._rng = np.random.default_rng(seed)
@@ -128,7 +129,7 @@ class CoopNavEnv(ParallelEnv):
         running = list(self.agents)
         if not running:
             raise RuntimeError("the episode is over; call reset()")
-        index = {a: i for i, a in enumerate(self.possible_agents)}
+        index = self._agent_index
         act = np.zeros((len(self.possible_agents), 2))
         act[[index[a] for a in running]] = validate_actions(actions, running)
         before = self.world.distances_to_goal()
