@@ -1,0 +1,173 @@
+"""The project's one way of writing, checking and locking files.
+
+- `atomic_write(path)`: a context manager yielding a temporary sibling to write; on success it
+  is fsynced and renamed over `path`, on any error (Ctrl-C included) it is removed. Readers
+  never see a half-written file under its final name.
+- Temporary names carry a marker, `.<name>.coopuq-tmp-<owner>-<pid>-<random><suffix>`: a tool
+  that cleans up after a crash removes only temporaries with its own `owner` marker, never a
+  file it did not create (`stale_temporaries`).
+- `file_sha256(path)`: the checksum every cached artifact and shard is reused against.
+- `DirectoryLock(dir)`: an exclusive, non-blocking lock on a directory (flock on a lock file
+  inside it that records the holder's process id); a second holder fails at once with a
+  one-line `LockedError` naming the holder. The kernel releases it when the holder dies.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import fcntl
+import hashlib
+import json
+import os
+import re
+import secrets
+from collections.abc import Iterator
+from pathlib import Path
+
+TMP_TAG = ".coopuq-tmp-"
+LOCK_NAME = ".coopuq.lock"
+_TMP_RE = re.compile(r"^\.(?P<name>.+)\.coopuq-tmp-(?P<owner>[0-9A-Za-z_]+)-(?P<pid>\d+)-[0-9a-f]+")
+
+
+class LockedError(ValueError):
+    """Another process holds the lock (message names the directory and the holder's pid)."""
+
+
+def temporary_sibling(path: Path, owner: str = "io") -> Path:
+    """A unique hidden name next to `path`, with the same suffix (writers infer formats)."""
+    path = Path(path)
+    if not re.fullmatch(r"[0-9A-Za-z_]+", owner):
+        raise ValueError(f"temporary-file owner must be alphanumeric, got {owner!r}")
+    token = secrets.token_hex(4)
+    return path.with_name(f".{path.name}{TMP_TAG}{owner}-{os.getpid()}-{token}{path.suffix}")
+
+
+def temporary_owner(path: Path) -> str | None:
+    """The owner marker of a temporary made by `temporary_sibling`, else None."""
+    m = _TMP_RE.match(Path(path).name)
+    return m.group("owner") if m else None
+
+
+def stale_temporaries(directory: Path, owner: str) -> list[Path]:
+    """Temporaries in `directory` that carry `owner`'s marker (and only those)."""
+    directory = Path(directory)
+    if not directory.is_dir():
+        return []
+    return sorted(p for p in directory.glob(f".*{TMP_TAG}*") if temporary_owner(p) == owner)
+
+
+def _fsync_dir(directory: Path) -> None:
+    with contextlib.suppress(OSError):
+        fd = os.open(directory, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+@contextlib.contextmanager
+def atomic_write(path: Path, owner: str = "io", fsync: bool = True) -> Iterator[Path]:
+    """Yield a temporary path to write; rename it to `path` when the block succeeds.
+
+    The temporary is removed on any exception; `path` is untouched unless the block succeeds.
+    """
+    path = Path(path)
+    tmp = temporary_sibling(path, owner)
+    try:
+        yield tmp
+        if fsync and tmp.is_file():
+            with open(tmp, "rb") as fh:
+                os.fsync(fh.fileno())
+        os.replace(tmp, path)
+        if fsync:
+            _fsync_dir(path.parent)
+    except BaseException:
+        if tmp.is_dir() and not tmp.is_symlink():
+            import shutil
+
+            shutil.rmtree(tmp, ignore_errors=True)
+        else:
+            with contextlib.suppress(FileNotFoundError):
+                tmp.unlink()
+        raise
+
+
+def write_bytes_atomic(path: Path, data: bytes, owner: str = "io") -> Path:
+    with atomic_write(path, owner) as tmp:
+        tmp.write_bytes(data)
+    return Path(path)
+
+
+def write_text_atomic(path: Path, text: str, owner: str = "io") -> Path:
+    return write_bytes_atomic(path, text.encode("utf-8"), owner)
+
+
+def write_json_atomic(path: Path, data, owner: str = "io", indent: int = 2) -> Path:
+    """JSON with sorted keys (same data, same bytes), written atomically."""
+    text = json.dumps(data, indent=indent, sort_keys=True, allow_nan=False) + "\n"
+    return write_text_atomic(path, text, owner)
+
+
+def file_sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+class DirectoryLock:
+    """Exclusive lock on `directory` for one process; fails at once if another holds it.
+
+    `with DirectoryLock(out, what="build"):` creates `out` if needed. The lock file stays
+    behind (removing it would race with a process that has just opened it); it is harmless.
+    """
+
+    def __init__(self, directory: Path, what: str = "job"):
+        self.directory = Path(directory)
+        self.what = what
+        self._fd: int | None = None
+
+    @property
+    def path(self) -> Path:
+        return self.directory / LOCK_NAME
+
+    def holder(self) -> str:
+        try:
+            return self.path.read_text().strip() or "unknown"
+        except OSError:
+            return "unknown"
+
+    def acquire(self) -> DirectoryLock:
+        self.directory.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as err:
+            os.close(fd)
+            if err.errno in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
+                raise LockedError(
+                    f"{self.directory}: in use by another {self.what} (process {self.holder()}); "
+                    "wait for it to finish or choose another directory"
+                ) from None
+            raise
+        os.ftruncate(fd, 0)
+        os.write(fd, str(os.getpid()).encode())
+        os.fsync(fd)
+        self._fd = fd
+        return self
+
+    def release(self) -> None:
+        if self._fd is not None:
+            with contextlib.suppress(OSError):
+                os.ftruncate(self._fd, 0)
+            fcntl.flock(self._fd, fcntl.LOCK_UN)
+            os.close(self._fd)
+            self._fd = None
+
+    def __enter__(self) -> DirectoryLock:
+        return self.acquire()
+
+    def __exit__(self, *exc) -> None:
+        self.release()
