@@ -70,7 +70,9 @@ def info(root: Path) -> str:
     return "\n".join(lines)
 
 
-def _check_episode(name: str, key: str, ep: EpisodeData, beams: int, max_range: float) -> list:
+def check_episode(name: str, key: str, ep: EpisodeData, beams: int, max_range: float) -> list:
+    """The problems `verify` finds in one episode (empty when sound); `build` and `import`
+    run the same rules on what they are about to write."""
     problems = []
     t, n = ep.scans.shape[:2]
     expect = {
@@ -140,7 +142,7 @@ def verify(root: Path) -> list[str]:
             samples = 0
             for key in reader.episode_keys():
                 ep = reader.episode(key)
-                problems += _check_episode(name, key, ep, layout.num_beams, layout.max_range)
+                problems += check_episode(name, key, ep, layout.num_beams, layout.max_range)
                 samples += window_samples(ep.active, past, future)
             if samples != entry["samples"]:
                 problems.append(f"{name}: {samples} samples, index says {entry['samples']}")
