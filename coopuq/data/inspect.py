@@ -2,26 +2,23 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
-from coopuq.data.build import INDEX, window_samples
+from coopuq.data.index import INDEX, load_index, open_shard, window_samples
 from coopuq.data.schema import SCHEMA_VERSION, EpisodeData
 from coopuq.data.shards import ShardError, ShardReader, file_sha256
 
-
-def load_index(root: Path) -> dict:
-    path = Path(root) / INDEX
-    if not Path(root).is_dir():
-        raise FileNotFoundError(f"{root}: no such dataset directory")
-    if not path.is_file():
-        raise ValueError(f"{root}: no {INDEX} (an unfinished build? rerun it to finish)")
-    try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as err:
-        raise ValueError(f"{path}: not valid JSON ({err.msg}, line {err.lineno})") from err
+__all__ = [
+    "check_checksums",
+    "check_episode",
+    "export_episode",
+    "find_episode",
+    "info",
+    "load_index",
+    "verify",
+]
 
 
 def _human_bytes(n: float) -> str:
@@ -36,15 +33,16 @@ def info(root: Path) -> str:
     """A human-readable summary: schema, scenario, counts and sizes per split."""
     index = load_index(root)
     cfg = index.get("config", {})
-    env = cfg.get("env", {})
-    reader = ShardReader(Path(root) / index["shards"][0]["file"])
+    env = cfg.get("env") if isinstance(cfg.get("env"), dict) else {}
+    reader = open_shard(root, index["shards"][0])
     try:
         layout = reader.layout
     finally:
         reader.close()
+    options = cfg.get("options") if isinstance(cfg.get("options"), dict) else {}
     lines = [
         f"dataset        {root}",
-        f"schema         v{index['schema_version']} (coopuq {index['coopuq_version']})",
+        f"schema         v{index['schema_version']} (coopuq {index.get('coopuq_version')})",
         f"labels         {index.get('labels')}",
         f"source         {index.get('source', 'sim')}",
         (
@@ -52,7 +50,7 @@ def info(root: Path) -> str:
             f"robots {env.get('num_robots')}"
             if env
             else f"recording      {cfg.get('recording')}, poses from "
-            f"{cfg.get('options', {}).get('pose_source', 'scan matching')}"
+            f"{options.get('pose_source', 'scan matching')}"
         ),
         f"lidar          {layout.num_beams} beams, {layout.max_range:g} m",
         f"window         τ={cfg.get('past')} past, h={cfg.get('future')} future",
@@ -107,13 +105,18 @@ def check_episode(name: str, key: str, ep: EpisodeData, beams: int, max_range: f
     return problems
 
 
-def verify(root: Path) -> list[str]:
-    """Every problem found (empty when the dataset is sound): checksums, schema, shapes, ranges."""
-    root = Path(root)
-    index = load_index(root)
-    problems = []
-    cfg = index.get("config", {})
-    past, future = cfg.get("past", 5), cfg.get("future", 5)
+def _index_or_problem(root: Path) -> tuple[dict | None, list[str]]:
+    if not Path(root).is_dir():
+        raise FileNotFoundError(f"{root}: no such dataset directory")
+    try:
+        return load_index(root), []
+    except ValueError as err:
+        return None, [str(err)]
+
+
+def _checksum_problems(root: Path, index: dict) -> tuple[list[str], set[str]]:
+    """(problems, names of the listed shards that are missing or changed)."""
+    problems, bad = [], set()
     listed = {s["file"] for s in index["shards"]}
     for extra in sorted(p.name for p in root.glob("*.h5") if p.name not in listed):
         problems.append(f"{extra}: shard not listed in {INDEX}")
@@ -121,6 +124,7 @@ def verify(root: Path) -> list[str]:
         name, path = entry["file"], root / entry["file"]
         if not path.is_file():
             problems.append(f"{name}: missing")
+            bad.add(name)
             continue
         digest = file_sha256(path)
         if digest != entry["sha256"]:
@@ -128,28 +132,65 @@ def verify(root: Path) -> list[str]:
                 f"{name}: checksum mismatch (index {entry['sha256'][:12]}…, "
                 f"file {digest[:12]}…): the file changed or is corrupt"
             )
-            continue
-        reader = ShardReader(path)
-        try:
-            attrs = reader.attrs
-            if attrs.get("schema_version") != SCHEMA_VERSION:
+            bad.add(name)
+    for split, counts in index["splits"].items():
+        for key in ("episodes", "samples"):
+            total = sum(e[key] for e in index["shards"] if e["split"] == split)
+            if total != counts[key]:
                 problems.append(
-                    f"{name}: schema version {attrs.get('schema_version')}, "
-                    f"expected {SCHEMA_VERSION}"
+                    f"{INDEX}: split {split} lists {counts[key]} {key}, its shards {total}"
                 )
-                continue
-            layout = reader.layout
-            samples = 0
-            for key in reader.episode_keys():
-                ep = reader.episode(key)
-                problems += check_episode(name, key, ep, layout.num_beams, layout.max_range)
-                samples += window_samples(ep.active, past, future)
-            if samples != entry["samples"]:
-                problems.append(f"{name}: {samples} samples, index says {entry['samples']}")
-        except (ShardError, OSError, KeyError) as err:
-            problems.append(f"{name}: unreadable ({err})")
-        finally:
-            reader.close()
+    return problems, bad
+
+
+def check_checksums(root: Path) -> list[str]:
+    """The fast part of `verify` (index structure, missing, extra and changed shards): what a
+    cached dataset must pass to be reused. Empty when every shard matches its checksum."""
+    root = Path(root)
+    index, problems = _index_or_problem(root)
+    return problems if index is None else _checksum_problems(root, index)[0]
+
+
+def _check_shard(root: Path, entry: dict, past: int, future: int) -> list[str]:
+    name = entry["file"]
+    reader = ShardReader(root / name)
+    try:
+        attrs = reader.attrs
+        if attrs.get("schema_version") != SCHEMA_VERSION:
+            return [
+                f"{name}: schema version {attrs.get('schema_version')}, expected {SCHEMA_VERSION}"
+            ]
+        layout = reader.layout
+        problems, samples, steps = [], 0, 0
+        keys = reader.episode_keys()
+        for key in keys:
+            ep = reader.episode(key)
+            problems += check_episode(name, key, ep, layout.num_beams, layout.max_range)
+            samples += window_samples(ep.active, past, future)
+            steps += ep.active.shape[0]
+        for what, found in (("episodes", len(keys)), ("steps", steps), ("samples", samples)):
+            if found != entry[what]:
+                problems.append(f"{name}: {found} {what}, index says {entry[what]}")
+        return problems
+    except ShardError as err:
+        return [f"{name}: unreadable ({err})"]
+    finally:
+        reader.close()
+
+
+def verify(root: Path) -> list[str]:
+    """Every problem found (empty when the dataset is sound): index structure, checksums,
+    schema, shapes, value ranges and counts. Raises only when `root` is not a directory."""
+    root = Path(root)
+    index, problems = _index_or_problem(root)
+    if index is None:
+        return problems
+    problems, bad = _checksum_problems(root, index)
+    cfg = index.get("config", {})
+    past, future = cfg.get("past", 5), cfg.get("future", 5)
+    for entry in index["shards"]:
+        if entry["file"] not in bad:
+            problems += _check_shard(root, entry, past, future)
     return problems
 
 
@@ -163,23 +204,31 @@ def find_episode(root: Path, episode: int, split: str | None = None) -> tuple[Ep
     for entry in index["shards"]:
         if entry["split"] != split:
             continue
-        reader = ShardReader(Path(root) / entry["file"])
+        reader = open_shard(root, entry)
         try:
             for key in reader.episode_keys():
-                if int(reader.file["episodes"][key].attrs.get("episode", -1)) == episode:
+                if reader.episode_number(key) == episode:
                     return reader.episode(key), reader.layout
         finally:
             reader.close()
     n = index["splits"][split]["episodes"]
+    if n == 0:
+        raise ValueError(f"{root}: split {split!r} has no episodes")
     raise ValueError(f"{root}: split {split!r} has episodes 0..{n - 1}, not {episode}")
 
 
 def export_episode(root: Path, episode: int, out: Path, split: str | None = None) -> Path:
-    """One episode as MCAP with Foxglove schemas (ground-truth grids for simulated data)."""
+    """One episode as MCAP with Foxglove schemas (ground-truth grids for simulated data).
+
+    An existing file at `out` is replaced atomically (the old one stays whole until the new one
+    is complete); an existing directory is refused."""
     from coopuq.data.export_mcap import export_episode_mcap
 
+    out = Path(out)
     if out.suffix != ".mcap":
         raise ValueError(f"--out must end in .mcap, got {out.name}")
+    if out.is_dir():
+        raise ValueError(f"--out {out}: is a directory; name the .mcap file to write")
     ep, layout = find_episode(root, episode, split)
     ground_truth = None
     if ep.world is not None:

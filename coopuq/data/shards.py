@@ -19,15 +19,16 @@ One shard is one HDF5 file of whole episodes:
 ```
 Chunks hold consecutive steps of all robots, so reading a window in time order touches one or
 two chunks. Files are written under a temporary name and renamed when complete, so a shard
-that exists under its final name is whole.
+that exists under its final name is whole. A reader turns whatever a damaged file raises inside
+HDF5 into a `ShardError` naming the file.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
-import os
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import h5py
@@ -35,6 +36,9 @@ import numpy as np
 
 from coopuq import __version__
 from coopuq.data.schema import SCHEMA_VERSION, BeamLayout, EpisodeData, WorldTrack
+from coopuq.io import atomic_write, file_sha256
+
+__all__ = ["ShardError", "ShardReader", "config_hash", "file_sha256", "write_shard"]
 
 CHUNK_STEPS = 16
 _COMPRESS = {"compression": "gzip", "compression_opts": 4, "shuffle": True}
@@ -47,14 +51,6 @@ class ShardError(ValueError):
 def config_hash(config: dict) -> str:
     """Stable short hash of a JSON-able config."""
     return hashlib.sha256(json.dumps(config, sort_keys=True).encode()).hexdigest()[:16]
-
-
-def file_sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def _dataset(group: h5py.Group, name: str, data: np.ndarray, chunk_steps: bool = False):
@@ -95,15 +91,16 @@ def write_shard(
     episodes: Iterable[EpisodeData],
     layout: BeamLayout,
     attrs: dict,
+    owner: str = "shard",
 ) -> Path:
     """Write episodes to `path` atomically (temporary name, fsync, rename). Returns `path`.
 
     `attrs` holds the shard's root attributes (split, shard, source, labels, dt, config, seed,
-    robot_radius); the schema and package versions are added here.
+    robot_radius); the schema and package versions are added here. The temporary file carries
+    `owner`'s marker, so only that tool cleans it up after a crash.
     """
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
+    with atomic_write(path, owner) as tmp:
         with h5py.File(tmp, "w", libver=("earliest", "v110"), track_order=True) as f:
             f.attrs["schema_version"] = SCHEMA_VERSION
             f.attrs["coopuq_version"] = __version__
@@ -116,12 +113,6 @@ def write_shard(
             eg = f.create_group("episodes", track_order=True)
             for k, ep in enumerate(episodes):
                 _write_episode(eg.create_group(f"{k:05d}", track_order=True), ep)
-        with open(tmp, "rb") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return path
 
 
@@ -153,6 +144,10 @@ def _read_episode(group: h5py.Group) -> EpisodeData:
     )
 
 
+# What h5py and the decoding below raise on a damaged file; none of it means a bug here.
+_READ_ERRORS = (OSError, KeyError, ValueError, TypeError, IndexError, RuntimeError, AttributeError)
+
+
 class ShardReader:
     """Lazy reader of one shard. Open it in the process that uses it: h5py handles do not
     survive fork or pickling, so this object pickles as its path only."""
@@ -167,47 +162,65 @@ class ShardReader:
     def __setstate__(self, state):
         self.path, self._file = state["path"], None
 
+    @contextlib.contextmanager
+    def _reading(self, what: str) -> Iterator[None]:
+        try:
+            yield
+        except ShardError:
+            raise
+        except _READ_ERRORS as err:
+            problem = f"{type(err).__name__}: {err}"
+            raise ShardError(f"{self.path}: cannot read {what} ({problem})") from err
+
     @property
     def file(self) -> h5py.File:
         if self._file is None:
             try:
                 self._file = h5py.File(self.path, "r")
-            except OSError as err:
+            except _READ_ERRORS as err:
                 raise ShardError(f"{self.path}: not a readable HDF5 shard ({err})") from err
         return self._file
 
     def close(self) -> None:
         if self._file is not None:
-            self._file.close()
+            with contextlib.suppress(*_READ_ERRORS):
+                self._file.close()
             self._file = None
 
     @property
     def attrs(self) -> dict:
-        out = {}
-        for k, v in self.file.attrs.items():
-            out[k] = v.item() if hasattr(v, "item") else v
-        return out
+        with self._reading("its attributes"):
+            return {k: (v.item() if hasattr(v, "item") else v) for k, v in self.file.attrs.items()}
 
     @property
     def layout(self) -> BeamLayout:
-        return BeamLayout(self.file["beam_angles"][()], float(self.file.attrs["max_range"]))
+        with self._reading("its beam layout"):
+            angles = np.asarray(self.file["beam_angles"][()], dtype=np.float64)
+            return BeamLayout(angles, float(self.file.attrs["max_range"]))
 
     def episode_keys(self) -> list[str]:
-        return list(self.file["episodes"].keys())
+        with self._reading("its episode list"):
+            return list(self.file["episodes"].keys())
 
     def episode(self, key: str | int) -> EpisodeData:
         key = f"{key:05d}" if isinstance(key, int) else key
-        try:
-            group = self.file["episodes"][key]
-        except KeyError as err:
-            raise ShardError(f"{self.path}: no episode {key}") from err
-        ep = _read_episode(group)
-        ep.robot_radius = float(self.file.attrs.get("robot_radius", 0.2))
-        return ep
+        with self._reading(f"episode {key}"):
+            if key not in self.file["episodes"]:
+                raise ShardError(f"{self.path}: no episode {key}")
+            ep = _read_episode(self.file["episodes"][key])
+            ep.robot_radius = float(self.file.attrs.get("robot_radius", 0.2))
+            return ep
+
+    def episode_number(self, key: str) -> int:
+        """The episode's index within its split (-1 when not recorded)."""
+        with self._reading(f"episode {key}"):
+            return int(self.file["episodes"][key].attrs.get("episode", -1))
 
     def steps_and_robots(self, key: str) -> tuple[int, int]:
-        shape = self.file["episodes"][key]["scans"].shape
-        return int(shape[0]), int(shape[1])
+        with self._reading(f"episode {key}"):
+            shape = self.file["episodes"][key]["scans"].shape
+            return int(shape[0]), int(shape[1])
 
     def active(self, key: str) -> np.ndarray:
-        return self.file["episodes"][key]["active"][()]
+        with self._reading(f"episode {key}"):
+            return self.file["episodes"][key]["active"][()]

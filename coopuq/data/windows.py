@@ -18,7 +18,6 @@ future scans (real recordings). Shards open lazily inside each DataLoader worker
 
 from __future__ import annotations
 
-import json
 from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,6 +26,7 @@ import numpy as np
 import torch
 from numba import njit
 
+from coopuq.data.index import load_index
 from coopuq.data.schema import LABELS_SCANS, LABELS_WORLD, EpisodeData
 from coopuq.data.shards import ShardReader
 from coopuq.ground_truth import GroundTruthRasterizer
@@ -107,7 +107,7 @@ class WindowDataset(torch.utils.data.Dataset):
         self, root: str | Path, split: str, cfg: WindowConfig = WindowConfig(), seed: int = 0
     ):
         self.root, self.split, self.cfg, self.seed = Path(root), split, cfg, seed
-        index = json.loads((self.root / "index.json").read_text())
+        index = load_index(self.root)
         if split not in index["splits"]:
             raise ValueError(f"{root}: no split {split!r}; splits: {list(index['splits'])}")
         self.labels = index.get("labels", LABELS_WORLD) if cfg.labels == "auto" else cfg.labels
