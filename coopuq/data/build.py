@@ -2,18 +2,18 @@
 
 Every episode's seed derives from (dataset seed, split, episode index) alone and every shard
 holds a fixed range of episodes, so the contents do not depend on the number of workers or on
-interruptions. A rerun of an interrupted build (even one killed with SIGKILL) keeps the shards
-that are complete under their final names, removes stale temporary files and builds the rest;
-`index.json` is written last, so its presence means the dataset is complete.
+interruptions. One build at a time holds the output directory's lock. A rerun of an
+interrupted build (even one killed with SIGKILL) keeps the shards whose bytes match the
+checksum recorded in `build.json` when they were built, removes its own stale temporary files
+and builds the rest (see `coopuq.data.manifest`). Each episode passes `verify`'s rules before
+its shard is written, and `index.json` is written last, so its presence means the dataset is
+complete.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
-import multiprocessing
-import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -22,18 +22,53 @@ from tqdm import tqdm
 
 from coopuq import __version__
 from coopuq.data.collect import CollectConfig, collect_episode
+from coopuq.data.index import INDEX, shard_entry, window_samples
+from coopuq.data.inspect import check_episode
+from coopuq.data.manifest import (
+    MANIFEST,
+    OWNER,
+    BuildError,
+    BuildRecord,
+    check_output,
+    output_directory,
+)
 from coopuq.data.schema import LABELS_WORLD, SCHEMA_VERSION, BeamLayout
-from coopuq.data.shards import ShardReader, config_hash, file_sha256, write_shard
+from coopuq.data.shards import config_hash, write_shard
+from coopuq.data.workers import run_in_workers
+from coopuq.io import DirectoryLock, file_sha256, stale_temporaries
+from coopuq.io import write_json_atomic as _write_json_atomic
 from coopuq.sim.lidar import beam_angles
 from coopuq.sim.scenarios import EnvConfig
 
+__all__ = [
+    "INDEX",
+    "MANIFEST",
+    "SPLITS",
+    "BuildError",
+    "DatasetConfig",
+    "DatasetConfigError",
+    "build_dataset",
+    "episode_seed",
+    "plan",
+    "shard_entry",
+    "window_samples",
+    "write_json_atomic",
+]
+
 SPLITS = {"train": 0, "test": 1}
-INDEX = "index.json"
-MANIFEST = "build.json"
 
 
-class BuildError(ValueError):
-    """A build that cannot go ahead (message names the directory and the reason)."""
+class DatasetConfigError(BuildError):
+    """A DatasetConfig field with a bad value; `key` is the field (`episodes.train`, `seed`)."""
+
+    def __init__(self, key: str, problem: str):
+        super().__init__(f"{key} {problem}")
+        self.key, self.problem = key, problem
+
+
+def _check_integer(key: str, value, minimum: int, why: str = "") -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise DatasetConfigError(key, f"must be an integer ≥ {minimum}{why}, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -46,6 +81,32 @@ class DatasetConfig:
     past: int = 5  # τ, for the sample counts in the index
     future: int = 5  # h
     seed: int = 0
+
+    def __post_init__(self):
+        if not isinstance(self.env, EnvConfig):
+            raise DatasetConfigError("env", f"must be an EnvConfig, got {type(self.env).__name__}")
+        if not isinstance(self.collect, CollectConfig):
+            raise DatasetConfigError(
+                "collect", f"must be a CollectConfig, got {type(self.collect).__name__}"
+            )
+        if not isinstance(self.episodes, dict):
+            raise DatasetConfigError(
+                "episodes", f"must map splits to episode counts, got {self.episodes!r}"
+            )
+        for split, n in self.episodes.items():
+            if split not in SPLITS:
+                raise DatasetConfigError(
+                    f"episodes.{split}", f"is not a split; splits are {sorted(SPLITS)}"
+                )
+            _check_integer(f"episodes.{split}", n, 0)
+        if sum(self.episodes.values()) == 0:
+            raise DatasetConfigError("episodes", f"has no episodes to build: {self.episodes}")
+        _check_integer("past", self.past, 1)
+        _check_integer("future", self.future, 1)
+        window = f" (one window: {self.past} past + {self.future} future)"
+        _check_integer("steps", self.steps, self.past + self.future, window)
+        _check_integer("episodes_per_shard", self.episodes_per_shard, 1)
+        _check_integer("seed", self.seed, 0)
 
     def to_dict(self) -> dict:
         return json.loads(json.dumps(dataclasses.asdict(self)))
@@ -69,33 +130,26 @@ def episode_seed(seed: int, split: str, episode: int) -> int:
 
 def plan(cfg: DatasetConfig) -> list[ShardTask]:
     tasks = []
+    per = cfg.episodes_per_shard
     for split, n in cfg.episodes.items():
-        if split not in SPLITS:
-            raise BuildError(f"unknown split {split!r}; splits are {sorted(SPLITS)}")
-        per = cfg.episodes_per_shard
-        for shard, start in enumerate(range(0, int(n), per)):
-            tasks.append(ShardTask(split, shard, tuple(range(start, min(start + per, int(n))))))
+        for shard, start in enumerate(range(0, n, per)):
+            tasks.append(ShardTask(split, shard, tuple(range(start, min(start + per, n)))))
     return tasks
 
 
-def window_samples(active: np.ndarray, past: int, future: int) -> int:
-    """Number of (robot, t) windows whose robot is active at all τ past and h future frames."""
-    t_len = active.shape[0]
-    if t_len < past + future:
-        return 0
-    run = np.ones((t_len - past - future + 1, active.shape[1]), bool)
-    for k in range(past + future):
-        run &= active[k : k + t_len - past - future + 1]
-    return int(run.sum())
-
-
-def build_shard(task: ShardTask, cfg: DatasetConfig, out: Path) -> Path:
-    """Simulate and write one shard."""
+def build_shard(task: ShardTask, cfg: DatasetConfig, out: Path) -> str:
+    """Simulate and write one shard; returns the SHA-256 of its bytes."""
     layout = BeamLayout(beam_angles(cfg.env.num_beams), cfg.env.max_range)
     episodes = []
-    for e in task.episodes:
+    for k, e in enumerate(task.episodes):
         ep = collect_episode(cfg.env, cfg.collect, episode_seed(cfg.seed, task.split, e), cfg.steps)
         ep.meta["episode"] = e
+        problems = check_episode(task.name, f"{k:05d}", ep, layout.num_beams, layout.max_range)
+        if problems:
+            raise BuildError(
+                f"internal error: {problems[0]} (the simulated episode breaks the dataset's "
+                "rules; nothing written for this shard)"
+            )
         episodes.append(ep)
     attrs = {
         "split": task.split,
@@ -109,106 +163,23 @@ def build_shard(task: ShardTask, cfg: DatasetConfig, out: Path) -> Path:
         "config": cfg.to_dict(),
         "config_hash": config_hash(cfg.to_dict()),
     }
-    return write_shard(out / task.name, episodes, layout, attrs)
-
-
-def shard_entry(path: Path, past: int, future: int) -> dict:
-    """index.json entry of a complete shard (reads its active masks, hashes its bytes)."""
-    reader = ShardReader(path)
-    try:
-        attrs = reader.attrs
-        keys = reader.episode_keys()
-        steps = samples = 0
-        for key in keys:
-            active = reader.active(key)
-            steps += active.shape[0]
-            samples += window_samples(active, past, future)
-    finally:
-        reader.close()
-    return {
-        "file": path.name,
-        "split": attrs["split"],
-        "episodes": len(keys),
-        "steps": steps,
-        "samples": samples,
-        "bytes": path.stat().st_size,
-        "sha256": file_sha256(path),
-    }
-
-
-def _shard_is_complete(path: Path, chash: str) -> bool:
-    if not path.is_file():
-        return False
-    reader = ShardReader(path)
-    try:
-        return reader.attrs.get("config_hash") == chash
-    except (OSError, ValueError):
-        return False
-    finally:
-        reader.close()
+    path = write_shard(out / task.name, episodes, layout, attrs, owner=OWNER)
+    return file_sha256(path)
 
 
 def write_json_atomic(path: Path, data: dict) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(data, indent=2, sort_keys=True))
-    os.replace(tmp, path)
+    """index.json and build.json writes (kept for callers of this module's old helper)."""
+    _write_json_atomic(path, data)
 
 
-def _prepare(out: Path, cfg: DatasetConfig) -> str:
-    """Create or check the output directory; returns the config hash."""
-    chash = config_hash(cfg.to_dict())
-    out.mkdir(parents=True, exist_ok=True)
-    manifest = out / MANIFEST
-    if manifest.is_file():
-        previous = json.loads(manifest.read_text()).get("config_hash")
-        if previous != chash:
-            raise BuildError(
-                f"{out}: holds a dataset built with another config "
-                f"(hash {previous}, now {chash}); choose another out= or delete it"
-            )
-    else:
-        write_json_atomic(
-            manifest,
-            {
-                "config": cfg.to_dict(),
-                "config_hash": chash,
-                "schema_version": SCHEMA_VERSION,
-                "coopuq_version": __version__,
-            },
-        )
-    for stale in out.glob(".*.tmp-*"):
-        stale.unlink()
-    return chash
+def _check_workers(workers) -> int:
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise BuildError(f"workers (data.workers) must be an integer ≥ 1, got {workers!r}")
+    return workers
 
 
-def build_dataset(cfg: DatasetConfig, out: Path, workers: int = 1, progress: bool = True) -> dict:
-    """Build (or finish) the dataset in `out`; returns the index."""
-    out = Path(out)
-    chash = _prepare(out, cfg)
-    tasks = plan(cfg)
-    todo = [t for t in tasks if not _shard_is_complete(out / t.name, chash)]
-    total = sum(len(t.episodes) for t in tasks)
-    bar = tqdm(
-        total=total,
-        initial=total - sum(len(t.episodes) for t in todo),
-        unit="ep",
-        desc=f"building {out.name}",
-        disable=not progress,
-    )
-    if todo and workers > 1:
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-            futures = {pool.submit(build_shard, t, cfg, out): t for t in todo}
-            for fut in as_completed(futures):
-                fut.result()
-                bar.update(len(futures[fut].episodes))
-    else:
-        for t in todo:
-            build_shard(t, cfg, out)
-            bar.update(len(t.episodes))
-    bar.close()
-    entries = [shard_entry(out / t.name, cfg.past, cfg.future) for t in tasks]
-    index = {
+def _index(cfg: DatasetConfig, chash: str, entries: list[dict]) -> dict:
+    return {
         "schema_version": SCHEMA_VERSION,
         "coopuq_version": __version__,
         "config": cfg.to_dict(),
@@ -224,5 +195,63 @@ def build_dataset(cfg: DatasetConfig, out: Path, workers: int = 1, progress: boo
             for s in cfg.episodes
         },
     }
-    write_json_atomic(out / INDEX, index)
+
+
+def build_dataset(cfg: DatasetConfig, out: Path, workers: int = 1, progress: bool = True) -> dict:
+    """Build (or finish) the dataset in `out`; returns the index.
+
+    Refuses, before writing anything, an `out` that is a file, is not empty and not a build of
+    the same config, or is being built by another process (its lock)."""
+    out = output_directory(out)
+    workers = _check_workers(workers)
+    chash = config_hash(cfg.to_dict())
+    check_output(out, chash)
+    with DirectoryLock(out, what="dataset build"):
+        record = BuildRecord(out, cfg.to_dict(), chash)
+        for stale in stale_temporaries(out, OWNER):
+            stale.unlink(missing_ok=True)
+        tasks = plan(cfg)
+        todo = [t for t in tasks if not record.is_complete(t.name)]
+        if todo:
+            (out / INDEX).unlink(missing_ok=True)  # it would claim a dataset that is not whole
+        total = sum(len(t.episodes) for t in tasks)
+        bar = tqdm(
+            total=total,
+            initial=total - sum(len(t.episodes) for t in todo),
+            unit="ep",
+            desc=f"building {out.name}",
+            disable=not progress,
+        )
+
+        def done(task: ShardTask, digest: str) -> None:
+            record.record(task.name, digest)
+            bar.update(len(task.episodes))
+
+        try:
+            if todo and workers > 1:
+                run_in_workers(_ShardJob(cfg, out), todo, min(workers, len(todo)), done)
+            else:
+                for t in todo:
+                    done(t, build_shard(t, cfg, out))
+        finally:
+            bar.close()
+        entries = [shard_entry(out / t.name, cfg.past, cfg.future) for t in tasks]
+        for entry in entries:
+            if entry["sha256"] != record.recorded(entry["file"]):
+                raise BuildError(
+                    f"{out / entry['file']}: changed while the build ran; rerun to rebuild it"
+                )
+        index = _index(cfg, chash, entries)
+        _write_json_atomic(out / INDEX, index, owner=OWNER)
     return index
+
+
+@dataclass(frozen=True)
+class _ShardJob:
+    """`build_shard` with the build's config bound, picklable for spawned workers."""
+
+    cfg: DatasetConfig
+    out: Path
+
+    def __call__(self, task: ShardTask) -> str:
+        return build_shard(task, self.cfg, self.out)
