@@ -6,3 +6,4 @@ defaults:
 
 seed: 0
 out: runs/datasets/${scale.name}-seed${seed}
+workers: ${data.workers}   # build processes; `workers=N` is short for `data.workers=N`

@@ -1,13 +1,16 @@
 """`coopuq-dataset`: build, info, verify, export and import datasets.
 
     coopuq-dataset build [scale=demo] [out=DIR] [seed=0] [workers=2] [key=value ...]
+                         (workers=N is short for data.workers=N)
     coopuq-dataset info DIR
     coopuq-dataset verify DIR
     coopuq-dataset export DIR --episode N [--split test] --out episode.mcap
     coopuq-dataset import RECORDING --out DIR [--topic /scan] [--odom TOPIC | --tf PARENT:CHILD
                                                | --static | --scan-matching]
 
-User errors print one line `coopuq-dataset: error: ...` and exit with status 2.
+User errors print one line `coopuq-dataset: error: ...` and exit with status 2 (a file that
+cannot be read or written is named); Ctrl-C prints one line and exits with 130.
+`export` replaces an existing .mcap file atomically and refuses a directory.
 """
 
 from __future__ import annotations
@@ -33,39 +36,73 @@ def _compose_build(overrides: list[str]):
         raise ValueError(str(err).splitlines()[0]) from err
 
 
-def dataset_config_from(scale: dict, data: dict, seed: int):
-    """The typed DatasetConfig from the `scale` and `data` config groups."""
-    from coopuq.data.build import DatasetConfig
+# Where each DatasetConfig field comes from in the `scale` and `data` config groups.
+_CONFIG_KEYS = {
+    "episodes": "scale.dataset.episodes",
+    "steps": "scale.dataset.steps",
+    "episodes_per_shard": "scale.dataset.episodes_per_shard",
+    "past": "data.window.past",
+    "future": "data.window.future",
+    "seed": "seed",
+    "collect": "data.collect",
+}
+
+
+def _group(parent: dict, key: str, where: str) -> dict:
+    value = parent.get(key) or {}
+    if not isinstance(value, dict):
+        raise ValueError(f"{where} must be a mapping, got {value!r}")
+    return value
+
+
+def dataset_config_from(scale: dict, data: dict, seed):
+    """The typed DatasetConfig from the `scale` and `data` config groups.
+
+    Values are passed on unconverted: DatasetConfig checks them, and its complaint is
+    reported under the override's name (`scale.dataset.steps`, `seed`, ...)."""
+    from coopuq.data.build import DatasetConfig, DatasetConfigError
     from coopuq.data.collect import CollectConfig
     from coopuq.sim.scenarios import load_scenario
 
-    sizes = scale.get("dataset") or {}
+    sizes = _group(scale, "dataset", "scale.dataset")
+    window = _group(data, "window", "data.window")
     try:
         collect = CollectConfig(
-            **{k: tuple(v) if isinstance(v, list) else v for k, v in data["collect"].items()}
+            **{
+                k: tuple(v) if isinstance(v, list) else v
+                for k, v in _group(data, "collect", "data.collect").items()
+            }
         )
     except TypeError as err:
         raise ValueError(f"bad data.collect config: {err}") from err
-    env = load_scenario(data["scenario"], max_steps=10**9, **(data.get("env") or {}))
-    return DatasetConfig(
-        env=env,
-        collect=collect,
-        episodes=dict(sizes.get("episodes", {})),
-        steps=int(sizes.get("steps", 400)),
-        episodes_per_shard=int(sizes.get("episodes_per_shard", 4)),
-        past=int(data["window"]["past"]),
-        future=int(data["window"]["future"]),
-        seed=int(seed),
-    )
+    env = load_scenario(data["scenario"], max_steps=10**9, **_group(data, "env", "data.env"))
+    episodes = sizes.get("episodes", {})
+    try:
+        return DatasetConfig(
+            env=env,
+            collect=collect,
+            episodes=dict(episodes) if isinstance(episodes, dict) else episodes,
+            steps=sizes.get("steps", 400),
+            episodes_per_shard=sizes.get("episodes_per_shard", 4),
+            past=window.get("past", 5),
+            future=window.get("future", 5),
+            seed=seed,
+        )
+    except DatasetConfigError as err:
+        field, _, rest = err.key.partition(".")
+        key = _CONFIG_KEYS.get(field, field) + (f".{rest}" if rest else "")
+        raise ValueError(f"{key} {err.problem}") from err
 
 
 def cmd_build(args) -> int:
     from coopuq.data.build import build_dataset
 
     data = _compose_build(args.overrides)
+    out = data.get("out")
+    if not isinstance(out, str) or not out.strip():
+        raise ValueError(f"out= must name the dataset directory, got {out!r}")
     cfg = dataset_config_from(data["scale"], data["data"], data["seed"])
-    out = Path(data["out"])
-    index = build_dataset(cfg, out, workers=int(data["data"]["workers"]))
+    index = build_dataset(cfg, Path(out), workers=data["workers"])
     for split, s in index["splits"].items():
         print(f"{split:5s} {s['episodes']:5d} episodes {s['samples']:9d} samples")
     print(f"dataset {out}")
@@ -152,6 +189,18 @@ def _show_warning(message, category, filename, lineno, file=None, line=None) -> 
     print(f"coopuq-dataset: warning: {message}", file=sys.stderr)
 
 
+def _one_line(err: BaseException) -> str:
+    return " ".join(str(err).split()) or type(err).__name__
+
+
+def _os_error(err: OSError) -> str:
+    """`path: reason` when the error names a file (a read-only disk, a full one, ...)."""
+    if err.filename is not None and err.strerror:
+        target = f" -> {err.filename2}" if err.filename2 is not None else ""
+        return f"{err.filename}{target}: {err.strerror}"
+    return _one_line(err)
+
+
 def main(argv: list[str] | None = None) -> int:
     import warnings
 
@@ -159,8 +208,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
         return args.run(args)
-    except (ValueError, FileNotFoundError, PermissionError) as err:
-        print(f"coopuq-dataset: error: {err}", file=sys.stderr)
+    except ValueError as err:
+        print(f"coopuq-dataset: error: {_one_line(err)}", file=sys.stderr)
+        return 2
+    except OSError as err:
+        print(f"coopuq-dataset: error: {_os_error(err)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("coopuq-dataset: interrupted; rerun the same command to resume", file=sys.stderr)
