@@ -16,13 +16,16 @@ Channels (Foxglove protobuf schemas; every message's log and publish time is
   arena walls, obstacles, goals, robots and pedestrians, every step.
 
 The same input gives the same bytes: times come from the episode alone and nothing is random.
+The file is written under a temporary name carrying the export's marker and renamed when
+complete; temporaries that an export killed with SIGKILL left beside the same file are removed
+by the next export to it.
 """
 
 from __future__ import annotations
 
 import json
 import os
-import secrets
+import re
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -49,6 +52,7 @@ from google.protobuf.timestamp_pb2 import Timestamp
 from mcap_protobuf.writer import Writer
 
 from coopuq.data.schema import SCHEMA_VERSION, BeamLayout, EpisodeData, WorldTrack
+from coopuq.io import TMP_TAG, atomic_write, stale_temporaries
 from coopuq.sim.render import (
     HEADING_COLOR,
     LEG_COLOR,
@@ -59,6 +63,8 @@ from coopuq.sim.render import (
 )
 
 GroundTruth = Callable[[int, int], np.ndarray]
+
+OWNER = "export"  # the marker on this module's temporary files
 
 WORLD_FRAME = "world"
 WALL_HEIGHT = 0.5
@@ -92,19 +98,36 @@ def export_episode_mcap(
     _check_episode(ep, layout, grid_resolution)
     times = _log_times(ep.timestamps, start_ns)
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
-    stream = open(tmp, "xb")  # opened before `try`: never remove a file that is not ours
-    try:
-        with stream:
+    _remove_dead_exports(path)
+    with atomic_write(path, OWNER) as tmp:
+        with open(tmp, "xb") as stream:
             writer = Writer(stream)
             writer.add_metadata("coopuq.episode", _metadata(ep, layout))
             _write_steps(writer, ep, layout, angles, times, ground_truth, grid_resolution)
             writer.finish()
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
     return path
+
+
+def _pid_alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # exists, owned by someone else
+        return True
+    return True
+
+
+def _remove_dead_exports(path: Path) -> None:
+    """Remove temporaries of exports to `path` whose process is gone (killed mid-write);
+    another export still writing beside it keeps its own."""
+    prefix = f".{path.name}{TMP_TAG}{OWNER}-"
+    for tmp in stale_temporaries(path.parent, OWNER):
+        pid = re.match(r"\d+", tmp.name[len(prefix) :]) if tmp.name.startswith(prefix) else None
+        if pid and not _pid_alive(int(pid.group())):
+            tmp.unlink(missing_ok=True)
 
 
 # ---------------------------------------------------------------------------------------------
