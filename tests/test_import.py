@@ -2,7 +2,6 @@
 
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,8 +10,9 @@ from coopuq.data.importer import ImportOptions, import_recording
 from coopuq.data.inspect import verify
 from coopuq.data.shards import ShardReader
 from coopuq.data.windows import WindowConfig, WindowDataset
+from tests.conftest import REAL_FIXTURES
 
-FIXTURES = Path(__file__).resolve().parents[1].parent / "shared" / "fixtures" / "real"
+FIXTURES = REAL_FIXTURES
 pytestmark = pytest.mark.skipif(
     not FIXTURES.is_dir(), reason=f"real fixtures not found at {FIXTURES}"
 )

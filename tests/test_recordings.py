@@ -31,8 +31,9 @@ from coopuq.data.resample import (
 from coopuq.data.schema import BeamLayout
 from coopuq.geometry import frame_to_world, wrap_angle
 from coopuq.sim.lidar import beam_angles
+from tests.conftest import REAL_FIXTURES
 
-REAL = Path(__file__).resolve().parents[1].parent / "shared" / "fixtures" / "real"
+REAL = REAL_FIXTURES
 HOKUYO1 = REAL / "hokuyo_indoor_ros1.bag"
 HOKUYO2 = REAL / "hokuyo_indoor_ros2.mcap"
 BAD_INDEX = REAL / "hokuyo_indoor_ros1_bad_index.bag"

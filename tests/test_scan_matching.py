@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,8 +12,9 @@ from coopuq.data.recordings import read_scans
 from coopuq.data.scan_matching import icp, scan_match_trajectory, scan_points
 from coopuq.geometry import frame_to_world, relative_pose, wrap_angle
 from coopuq.sim.lidar import beam_angles, polygon_segments, scan
+from tests.conftest import REAL_FIXTURES
 
-REAL = Path(__file__).resolve().parents[1].parent / "shared" / "fixtures" / "real"
+REAL = REAL_FIXTURES
 HOKUYO = REAL / "hokuyo_indoor_ros1.bag"
 
 # An L-shaped room with a few convex obstacles: no direction is unconstrained.
