@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from coopuq.data.recordings import RecordingError
+from coopuq.data.recording_errors import RecordingError
 from coopuq.data.schema import BeamLayout
 from coopuq.geometry import wrap_angle
 
