@@ -5,7 +5,7 @@
     coopuq-dataset verify DIR
     coopuq-dataset export DIR --episode N [--split test] --out episode.mcap
     coopuq-dataset import RECORDING --out DIR [--topic /scan] [--odom TOPIC | --tf PARENT:CHILD
-                                               | --static | --scan-matching]
+                                               | --static | --scan-matching] [--max-gap 1.0]
 
 User errors print one line `coopuq-dataset: error: ...` and exit with status 2.
 """
@@ -103,7 +103,12 @@ def cmd_import(args) -> int:
     from coopuq.data.importer import ImportOptions, import_recording
 
     opts = ImportOptions(
-        topic=args.topic, odom=args.odom, tf=args.tf, static=args.static, split=args.split
+        topic=args.topic,
+        odom=args.odom,
+        tf=args.tf,
+        static=args.static,
+        split=args.split,
+        max_gap=args.max_gap,
     )
     index = import_recording(Path(args.recording), Path(args.out), opts)
     s = index["splits"][opts.split]
@@ -144,6 +149,13 @@ def parser() -> argparse.ArgumentParser:
         help="2-D ICP between scans (the default without odometry)",
     )
     i.add_argument("--split", default="test", choices=["train", "test"])
+    i.add_argument(
+        "--max-gap",
+        type=float,
+        default=1.0,
+        metavar="SECONDS",
+        help="a longer gap (or a jump back) in the scans' clock starts a new episode (1.0)",
+    )
     i.set_defaults(run=cmd_import)
     return p
 

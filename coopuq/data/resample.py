@@ -4,11 +4,15 @@ A recording's LiDAR has its own field of view, beam spacing and validity rules; 
 scans use one `BeamLayout` (DESIGN.md: beam k at -pi + k 2 pi / B, 7 m) where a beam with no
 return reads `layout.max_range`. Recordings are also timed by their sensors, not by the 10 Hz
 simulation clock, so scans are picked per tick and poses are interpolated at the picked times.
+A sensor's clock can also jump (a clock reset, an NTP step, a recording paused and resumed):
+`split_at_gaps` cuts the scans into stretches of a continuous clock first, and
+`resample_times` refuses to put ticks across a gap, so no scan is ever repeated over one.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -16,7 +20,14 @@ from coopuq.data.recording_errors import RecordingError
 from coopuq.data.schema import BeamLayout
 from coopuq.geometry import wrap_angle
 
-__all__ = ["interpolate_poses", "resample_beams", "resample_times", "valid_returns"]
+__all__ = [
+    "Gap",
+    "interpolate_poses",
+    "resample_beams",
+    "resample_times",
+    "split_at_gaps",
+    "valid_returns",
+]
 
 _TWO_PI = 2.0 * math.pi
 # Seconds by which a sample may miss a tick and still count as on it: epoch stamps in float64
@@ -134,12 +145,66 @@ def resample_beams(
     return np.minimum(out, np.float32(layout.max_range))
 
 
+@dataclass(frozen=True)
+class Gap:
+    """Where a recording's clock breaks: scan `index` (receive order) starts a new stretch."""
+
+    index: int
+    before: float  # s: the latest stamp of the stretch before
+    after: float  # s: the stamp of scan `index`
+
+    @property
+    def jump(self) -> float:
+        """Seconds the clock moved: > 0 a gap or a jump forward, < 0 a jump back."""
+        return self.after - self.before
+
+
+def split_at_gaps(
+    stamps: np.ndarray, *, max_gap: float = 1.0, max_back: float = 0.1
+) -> tuple[list[np.ndarray], list[Gap]]:
+    """Cut stamps (T,) float64 seconds, in receive order, into stretches of a continuous clock.
+
+    A new stretch starts at a stamp more than `max_gap` after the latest stamp so far (a gap
+    in the data, or the clock jumping forward) or more than `max_back` before it (the clock
+    going back). Smaller steps back are messages delivered out of order: they stay in their
+    stretch and are sorted into place. Within a stretch, consecutive sorted stamps are then
+    at most max(max_gap, max_back) apart.
+
+    Returns (one int64 index array per stretch, into `stamps`, sorted by stamp (stable);
+    the gaps between consecutive stretches). Empty stamps give ([], []).
+    """
+    s = np.asarray(stamps, dtype=np.float64)
+    if s.ndim != 1 or not np.isfinite(s).all():
+        raise ValueError(f"stamps must be a finite (T,) array, got shape {s.shape}")
+    for name, value in (("max_gap", max_gap), ("max_back", max_back)):
+        if not (value > 0):  # inf is allowed: no limit
+            raise ValueError(f"{name} must be > 0, got {value!r}")
+    starts, gaps = [0] if s.size else [], []
+    latest = s[0] if s.size else 0.0
+    for k in range(1, s.size):
+        t = s[k]
+        if t > latest + max_gap or t < latest - max_back:
+            starts.append(k)
+            gaps.append(Gap(k, float(latest), float(t)))
+            latest = t
+        elif t > latest:
+            latest = t
+    bounds = [*starts, s.size]
+    pieces = []
+    for a, b in zip(bounds[:-1], bounds[1:], strict=False):
+        pieces.append(a + np.argsort(s[a:b], kind="stable"))
+    return pieces, gaps
+
+
 def resample_times(
-    stamps: np.ndarray, *, rate_hz: float = 10.0, mode: str = "latest"
+    stamps: np.ndarray, *, rate_hz: float = 10.0, mode: str = "latest", max_gap: float = 1.0
 ) -> tuple[np.ndarray, np.ndarray]:
     """Pick one sample per tick of a fixed-rate clock started at the first stamp.
 
-    stamps (T,) float64 seconds, in any order, duplicates allowed. Ticks are
+    stamps (T,) float64 seconds, in any order, duplicates allowed, sorted at most `max_gap`
+    seconds apart: a longer gap is a ValueError (cut the stamps with `split_at_gaps` first),
+    so no sample is repeated over a gap and the number of ticks stays within
+    T * max_gap * rate_hz + 1 (max_gap=math.inf lifts the limit). Ticks are
     t0 + k / rate_hz for k = 0..K, t0 = min(stamps), the last tick at or before max(stamps);
     a sample within 1 us of a tick counts as on it.
     mode "latest": the latest sample at or before each tick (causal; among equal stamps the
@@ -156,10 +221,20 @@ def resample_times(
         raise ValueError(f"rate_hz must be finite and > 0, got {rate_hz!r}")
     if mode not in ("latest", "nearest"):
         raise ValueError(f"mode must be 'latest' or 'nearest', got {mode!r}")
+    if not (max_gap > 0):
+        raise ValueError(f"max_gap must be > 0, got {max_gap!r}")
     if s.size == 0:
         return np.zeros(0), np.zeros(0, dtype=np.int64)
     order = np.argsort(s, kind="stable")
     ss = s[order]
+    if ss.size > 1:
+        steps = np.diff(ss)
+        k = int(np.argmax(steps))
+        if steps[k] > max_gap:
+            raise ValueError(
+                f"stamps have a gap of {steps[k]:.6g} s (after {ss[k]:.6f} s) > max_gap "
+                f"{max_gap:g} s; cut them into stretches with split_at_gaps first"
+            )
     count = int(math.floor((ss[-1] - ss[0] + _TICK_SLACK) * rate_hz)) + 1
     ticks = ss[0] + np.arange(count, dtype=np.float64) / rate_hz
     latest = np.searchsorted(ss, ticks + _TICK_SLACK, side="right") - 1
