@@ -183,7 +183,7 @@ def split_at_gaps(
     latest = s[0] if s.size else 0.0
     for k in range(1, s.size):
         t = s[k]
-        if t > latest + max_gap or t < latest - max_back:
+        if t > latest + max_gap + _TICK_SLACK or t < latest - max_back - _TICK_SLACK:
             starts.append(k)
             gaps.append(Gap(k, float(latest), float(t)))
             latest = t
