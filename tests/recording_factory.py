@@ -103,7 +103,9 @@ def _laser_scan(ts, s: Scan):
 def _odometry(ts, ns: int, x: float, y: float, yaw: float):
     t = ts.types
     zero = t["geometry_msgs/msg/Vector3"](0.0, 0.0, 0.0)
-    q = t["geometry_msgs/msg/Quaternion"](0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
+    with np.errstate(invalid="ignore"):  # a fuzzed yaw may be inf: its quaternion is NaN
+        qz, qw = float(np.sin(yaw / 2)), float(np.cos(yaw / 2))
+    q = t["geometry_msgs/msg/Quaternion"](0.0, 0.0, qz, qw)
     pose = t["geometry_msgs/msg/Pose"](t["geometry_msgs/msg/Point"](x, y, 0.0), q)
     return t["nav_msgs/msg/Odometry"](
         header=_header(ts, ns, "odom"),

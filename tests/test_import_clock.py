@@ -66,7 +66,8 @@ def test_a_clock_jump_back_starts_a_new_episode_instead_of_interleaving(tmp_path
     out = tmp_path / "out"
     rc, _, err = run_import(capsys, write(rec, tmp_path / "back.bag"), out, "--static")
     assert rc == 0, err
-    assert "-2.9 s before scan 61" in err  # scan 61 is 2.9 s before the latest, scan 60 and "split into 2 episode(s)" in err
+    # Scan 61's stamp moved back 3 s, which puts it 2.9 s before scan 60's.
+    assert "-2.9 s before scan 61" in err and "split into 2 episode(s)" in err
     eps = episodes(out)
     np.testing.assert_array_equal(eps[0].scans[:, 0], _expected(rec, range(60)))
     np.testing.assert_array_equal(eps[1].scans[:, 0], _expected(rec, range(60, 120)))

@@ -48,6 +48,7 @@ BAD_FIELDS = [
     ({"angle_increment": 0.0}, "angle_increment is 0.0"),
     ({"angle_increment": math.inf}, "angle_increment is inf"),
     ({"angle_min": -math.inf}, "angle_min is -inf"),
+    ({"angle_min": 100.0}, "angle_min is 100.0; it must be an angle within +-4 pi rad"),
     ({"range_max": math.nan}, "range_max is nan"),
     ({"range_min": math.nan}, "range_min is nan"),
     ({"range_min": math.inf, "range_max": math.inf}, "range_min is inf"),

@@ -63,10 +63,12 @@ def _sensor(m: Any) -> _Sensor:
     angle_min, inc = float(m.angle_min), float(m.angle_increment)
     range_min, range_max = float(m.range_min), float(m.range_max)
     ranges = np.asarray(m.ranges, dtype=np.float32)
-    if not math.isfinite(angle_min):
-        raise ValueError(f"angle_min is {angle_min}; it must be a finite angle")
-    if not (math.isfinite(inc) and inc != 0.0):
-        raise ValueError(f"angle_increment is {inc}; it must be finite and non-zero")
+    if not (math.isfinite(angle_min) and abs(angle_min) <= 2 * _TWO_PI):
+        raise ValueError(f"angle_min is {angle_min}; it must be an angle within +-4 pi rad")
+    if not (math.isfinite(inc) and inc != 0.0 and abs(inc) <= _TWO_PI):
+        raise ValueError(
+            f"angle_increment is {inc}; it must be finite, non-zero and within +-2 pi rad"
+        )
     if not (math.isfinite(range_min) and range_min >= 0.0):
         raise ValueError(f"range_min is {range_min}; it must be finite and >= 0")
     if math.isnan(range_max) or range_max <= 0.0:

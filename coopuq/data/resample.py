@@ -122,8 +122,9 @@ def resample_beams(
 
     # Footprint fallback: source beam j covers [phi_j - inc/2, phi_j + inc/2).
     offset = np.mod(targets - angle_min + 0.5 * angle_increment, _TWO_PI)
-    j_foot = np.floor(offset / angle_increment).astype(np.int64)
-    in_fov = j_foot < n_src
+    foot = np.floor(offset / angle_increment)  # float: a tiny increment overflows int64
+    in_fov = foot < n_src
+    j_foot = np.where(in_fov, foot, 0).astype(np.int64)
     if not (in_sector.any() or in_fov.any()):
         raise RecordingError(
             f"the sensor's beams ({math.degrees(phi[0]):.1f} to {math.degrees(phi[-1]):.1f} deg)"
