@@ -1,4 +1,5 @@
-"""Artifacts, checkpoints, NaN handling, Table I assembly, and a smoke sweep end to end."""
+"""Artifacts, checkpoints, NaN handling, Table I assembly, and a smoke sweep end to end
+(slow; `tests/test_cli.py` runs a shorter one in the default suite)."""
 
 import csv
 import io
@@ -13,14 +14,25 @@ import torch
 
 from coopuq.data.build import DatasetConfig, build_dataset
 from coopuq.data.collect import CollectConfig
-from coopuq.data.windows import WindowConfig
-from coopuq.lit.module import CheckpointMismatchError, NonFiniteLossError, load_predictor
+from coopuq.data.windows import WindowConfig, WindowDataset
+from coopuq.lit import train as lit_train
+from coopuq.lit.checkpoint import CheckpointMismatchError, load_predictor
+from coopuq.lit.module import NonFiniteLossError
 from coopuq.lit.train import TrainConfig, train_predictor
 from coopuq.models.cooperative import CooperativePredictor
 from coopuq.models.sogmp import PredictorConfig
 from coopuq.pipeline.artifacts import ArtifactStore, artifact_key
 from coopuq.report.table1 import csv_text, latex, markdown, rows
 from coopuq.sim.scenarios import load_scenario
+
+
+@pytest.fixture(autouse=True)
+def _one_torch_thread():
+    """Tiny models train several times faster on one thread on a shared machine."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
 
 
 def test_artifacts_are_built_once_even_when_asked_concurrently(tmp_path):
@@ -88,12 +100,32 @@ def _train(root, out, lr=1e-3, steps=2):
     )
 
 
-def test_checkpoint_round_trip_and_mismatch(tiny_data, tmp_path):
+def test_checkpoint_round_trip_and_mismatch(tiny_data, tmp_path, monkeypatch):
+    saved = []
+    real_save = lit_train.save_predictor
+
+    def keep(model, path, trained_as):
+        saved.append(model)
+        return real_save(model, path, trained_as)
+
+    monkeypatch.setattr(lit_train, "save_predictor", keep)
     ckpt = _train(tiny_data, tmp_path / "m")
-    module = load_predictor(ckpt, PredictorConfig.smoke(), "none")
+    assert ckpt.name == "model.pt" and ckpt.with_suffix(".json").is_file()
+    model = load_predictor(ckpt, PredictorConfig.smoke(), "none")
+    # the loaded (weights-only) model forecasts exactly what the trained one did
+    (trained,) = saved
+    trained.eval()
+    ds = WindowDataset(tiny_data, "test", WindowConfig(fusion="none"))
+    batch = torch.utils.data.default_collate([ds[i] for i in range(4)])
+    with torch.inference_mode():
+        torch.manual_seed(3)
+        a = trained(batch, samples=2)
+        torch.manual_seed(3)
+        b = model(batch, samples=2)
+    assert torch.equal(a["pred"], b["pred"]) and torch.equal(a["uncertainty"], b["uncertainty"])
     # a late-fusion predictor runs the very same backbone
     late = CooperativePredictor(PredictorConfig.smoke(), "late", "max")
-    late.load_state_dict(module.model.state_dict())
+    late.load_state_dict(model.state_dict())
     with pytest.raises(CheckpointMismatchError, match="hidden: checkpoint 4, config 8"):
         load_predictor(ckpt, PredictorConfig.smoke(hidden=8), "none")
     with pytest.raises(CheckpointMismatchError, match="fusion: checkpoint 'none', config 'early'"):
@@ -172,6 +204,7 @@ def test_table1_rows_order_paper_columns_and_seed_std():
     assert r"\toprule" in tex and "0.80 (0.90)" in tex
 
 
+@pytest.mark.slow
 def test_smoke_sweep_writes_table1(tmp_path):
     sweep = tmp_path / "sweep"
     r = subprocess.run(
@@ -208,6 +241,7 @@ def test_smoke_sweep_writes_table1(tmp_path):
     assert len({j["dataset"] for j in jobs}) == 1
     ckpt = {j["fusion"]: j["checkpoint"] for j in jobs}
     assert ckpt["none"] == ckpt["late"] != ckpt["early"]
+    assert all(Path(c).name == "model.pt" for c in ckpt.values())
     r = subprocess.run(
         [sys.executable, "-m", "coopuq.report", str(sweep), "--no-figure"],
         capture_output=True,

@@ -19,8 +19,8 @@ import torch
 from coopuq.data.build import DatasetConfig, build_dataset
 from coopuq.data.windows import WindowConfig
 from coopuq.lit.evaluate import EvalConfig, evaluate_metrics, measure_bandwidth, measure_fps
-from coopuq.lit.module import load_predictor
-from coopuq.lit.train import CHECKPOINT, TrainConfig, train_predictor
+from coopuq.lit.checkpoint import CHECKPOINT, load_predictor
+from coopuq.lit.train import TrainConfig, train_predictor
 from coopuq.models.cooperative import CooperativePredictor
 from coopuq.models.sogmp import PredictorConfig
 from coopuq.pipeline.artifacts import ArtifactStore, artifact_key
@@ -117,7 +117,7 @@ def run(job: PredictJob) -> dict:
     rows = []
     for aggregate in job.aggregates or AGGREGATES[job.fusion]:
         model = CooperativePredictor(job.predictor, job.fusion, aggregate)
-        model.load_state_dict(trained.model.state_dict())
+        model.load_state_dict(trained.state_dict())
         model.eval()
         window = window_config(job, job.fusion, aggregate)
         conditions = evaluate_metrics(model, ds_dir, window, job.eval)

@@ -18,6 +18,7 @@ from tqdm import tqdm
 
 from coopuq.comm import encode_features, encode_forecast, encode_scan
 from coopuq.data.windows import WindowConfig, WindowDataset
+from coopuq.lit import fields
 from coopuq.metrics import ForecastMeter
 from coopuq.models.cooperative import CooperativePredictor
 
@@ -34,6 +35,24 @@ class EvalConfig:
     fps_windows: int = 40
     fps_repeats: int = 3
     bandwidth_steps: int = 100
+
+    def __post_init__(self):
+        for name in (
+            "windows",
+            "batch_size",
+            "samples",
+            "fps_windows",
+            "fps_repeats",
+            "bandwidth_steps",
+        ):
+            fields.integer(f"eval.{name}", getattr(self, name), minimum=1)
+        fields.integer("eval.delay", self.delay, minimum=0)
+        for name in ("pose_noise", "heading_noise"):
+            fields.number(f"eval.{name}", getattr(self, name))
+        if not isinstance(self.seeds, tuple) or not self.seeds:
+            raise ValueError(f"eval.seeds must be a non-empty list of seeds, got {self.seeds!r}")
+        for seed in self.seeds:
+            fields.integer("eval.seeds", seed, minimum=0)
 
 
 def conditions(window: WindowConfig, cfg: EvalConfig) -> dict[str, WindowConfig]:

@@ -1,11 +1,6 @@
-"""The LightningModule around `CooperativePredictor`, and checkpoint loading that refuses a
-checkpoint whose config does not match."""
+"""The LightningModule around `CooperativePredictor` (checkpoints: `coopuq.lit.checkpoint`)."""
 
 from __future__ import annotations
-
-import dataclasses
-import math
-from pathlib import Path
 
 import lightning as L
 import torch
@@ -19,12 +14,8 @@ class NonFiniteLossError(ValueError):
     """Training produced a NaN or infinite loss (reported as a one-line error)."""
 
 
-class CheckpointMismatchError(ValueError):
-    """A checkpoint trained with another config than the one asked for."""
-
-
 class PredictorModule(L.LightningModule):
-    """Trains and validates one predictor. Hyper-parameters are plain data (saved in the ckpt)."""
+    """Trains and validates one predictor. Hyper-parameters are plain data."""
 
     def __init__(
         self,
@@ -77,32 +68,3 @@ class PredictorModule(L.LightningModule):
 
     def configure_optimizers(self):
         return torch.optim.Adam(self.parameters(), lr=self.hparams.lr)
-
-
-def _differences(saved: dict, wanted: dict, prefix: str = "") -> list[str]:
-    out = []
-    for key in sorted(set(saved) | set(wanted)):
-        a, b = saved.get(key, "<missing>"), wanted.get(key, "<missing>")
-        if isinstance(a, dict) and isinstance(b, dict):
-            out += _differences(a, b, f"{prefix}{key}.")
-        elif a != b and not (isinstance(a, float) and isinstance(b, float) and math.isclose(a, b)):
-            out.append(f"{prefix}{key}: checkpoint {a!r}, config {b!r}")
-    return out
-
-
-def load_predictor(path: Path, predictor: PredictorConfig, fusion: str) -> PredictorModule:
-    """Load a checkpoint, refusing one trained with another predictor config or fusion mode."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such checkpoint")
-    ckpt = torch.load(path, map_location="cpu", weights_only=False)
-    saved = ckpt.get("hyper_parameters", {})
-    wanted = {"predictor": dataclasses.asdict(predictor), "fusion": fusion}
-    diff = _differences({k: saved.get(k) for k in wanted}, wanted)
-    if diff:
-        raise CheckpointMismatchError(
-            f"{path}: checkpoint does not match the config: " + "; ".join(diff)
-        )
-    module = PredictorModule(**saved)
-    module.load_state_dict(ckpt["state_dict"])
-    return module.eval()

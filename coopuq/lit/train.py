@@ -1,10 +1,12 @@
-"""Training one predictor with Lightning: seeds, logging, checkpoint."""
+"""Training one predictor with Lightning: seeds, logging, a weights-only checkpoint."""
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
-import json
 import logging
+import signal
+import threading
 import time
 import warnings
 from dataclasses import dataclass
@@ -13,11 +15,16 @@ from pathlib import Path
 import lightning as L
 
 from coopuq.data.windows import WindowConfig
+from coopuq.io import write_json_atomic
+from coopuq.lit import fields
+from coopuq.lit.checkpoint import CHECKPOINT, save_predictor
 from coopuq.lit.datamodule import WindowDataModule
 from coopuq.lit.module import PredictorModule
 from coopuq.models.sogmp import PredictorConfig
 
-CHECKPOINT = "model.ckpt"
+__all__ = ["CHECKPOINT", "LOGGERS", "TrainConfig", "train_predictor"]
+
+LOGGERS = ("csv", "wandb", "none")
 
 
 @dataclass(frozen=True)
@@ -35,6 +42,31 @@ class TrainConfig:
     devices: int | str = 1  # > 1 GPUs: Lightning DDP
     progress: bool = True  # the progress bar
 
+    def __post_init__(self):
+        for name in ("max_steps", "batch_size", "val_every", "val_windows"):
+            fields.integer(f"train.{name}", getattr(self, name), minimum=1)
+        for name in ("max_delay", "num_workers"):
+            fields.integer(f"train.{name}", getattr(self, name), minimum=0)
+        if self.max_time_s is not None:
+            fields.number("train.max_time_s", self.max_time_s, strict=True)
+        fields.number("train.lr", self.lr, strict=True)
+        fields.choice("train.logger", self.logger, LOGGERS)
+        if not isinstance(self.accelerator, str) or not self.accelerator:
+            raise ValueError(
+                f"train.accelerator must be a name such as auto, cpu or gpu, "
+                f"got {self.accelerator!r}"
+            )
+        if not (isinstance(self.devices, str) and self.devices) and not (
+            isinstance(self.devices, int)
+            and not isinstance(self.devices, bool)
+            and (self.devices >= 1 or self.devices == -1)
+        ):
+            raise ValueError(
+                "train.devices must be a positive number of devices, -1 (all), or a "
+                f"Lightning device string such as auto, got {self.devices!r}"
+            )
+        fields.flag("train.progress", self.progress)
+
 
 def _logger(kind: str, out: Path):
     if kind == "csv":
@@ -48,9 +80,33 @@ def _logger(kind: str, out: Path):
 
         offline = os.environ.get("WANDB_MODE", "offline") == "offline"
         return L.pytorch.loggers.WandbLogger(save_dir=str(out), project="coopuq", offline=offline)
-    if kind == "none":
-        return False
-    raise ValueError(f"train.logger must be csv, wandb or none, got {kind!r}")
+    return False
+
+
+@contextlib.contextmanager
+def _sigint_kept():
+    """Restore the SIGINT handler after Lightning, which ignores SIGINT once it caught one."""
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.getsignal(signal.SIGINT) if main else None
+    try:
+        yield
+    finally:
+        if main and previous is not None:
+            signal.signal(signal.SIGINT, previous)
+
+
+def _fit(trainer: L.Trainer, module: PredictorModule, data: WindowDataModule) -> None:
+    """`trainer.fit`, with Ctrl-C raised as KeyboardInterrupt: Lightning catches it, tears
+    down and calls sys.exit(1) (or, in other versions, returns with `interrupted` set)."""
+    with _sigint_kept():
+        try:
+            trainer.fit(module, datamodule=data)
+        except SystemExit:
+            if trainer.interrupted:
+                raise KeyboardInterrupt from None
+            raise
+    if trainer.interrupted:
+        raise KeyboardInterrupt
 
 
 def train_predictor(
@@ -62,12 +118,14 @@ def train_predictor(
     cfg: TrainConfig,
     seed: int,
 ) -> Path:
-    """Train on `root`'s train split; writes `out/model.ckpt` and `out/train.json`."""
+    """Train on `root`'s train split; writes `out/model.pt` (+ `model.json`) and
+    `out/train.json`. An interrupted training raises KeyboardInterrupt and saves nothing."""
     L.seed_everything(seed, workers=True, verbose=False)
     logging.getLogger("lightning.pytorch").setLevel(logging.WARNING)
     warnings.filterwarnings("ignore", message=".*LeafSpec.*")
     warnings.filterwarnings("ignore", message=".*does not have many workers.*")
     out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
     module = PredictorModule(dataclasses.asdict(predictor), fusion, lr=cfg.lr)
     data = WindowDataModule(
         root,
@@ -95,20 +153,23 @@ def train_predictor(
         default_root_dir=str(out),
     )
     t0 = time.perf_counter()
-    trainer.fit(module, datamodule=data)
+    _fit(trainer, module, data)
     elapsed = time.perf_counter() - t0
     path = out / CHECKPOINT
-    trainer.save_checkpoint(str(path))
+    if not trainer.is_global_zero:  # DDP: rank 0 writes the files
+        return path
+    save_predictor(module.model, path, trained_as=fusion)
     metrics = {k: float(v) for k, v in trainer.callback_metrics.items()}
-    (out / "train.json").write_text(
-        json.dumps(
+    write_json_atomic(
+        out / "train.json",
+        fields.json_ready(
             {
                 "steps": trainer.global_step,
                 "time_s": elapsed,
                 "metrics": metrics,
                 "parameters": sum(p.numel() for p in module.model.parameters()),
-            },
-            indent=2,
-        )
+            }
+        ),
+        owner="train",
     )
     return path

@@ -16,6 +16,17 @@ def main(argv: list[str] | None = None) -> int:
     if not args.sweep_dir.is_dir():
         print(f"coopuq.report: error: {args.sweep_dir}: no such directory", file=sys.stderr)
         return 2
+    try:
+        return _report(args)
+    except (ValueError, OSError) as err:  # checkpoints are loaded weights-only: CheckpointError
+        print(f"coopuq.report: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("coopuq.report: interrupted", file=sys.stderr)
+        return 130
+
+
+def _report(args: argparse.Namespace) -> int:
     from coopuq.report.table1 import write_table1
 
     paths = write_table1(args.sweep_dir)

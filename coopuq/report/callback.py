@@ -13,7 +13,11 @@ class Table1Callback(Callback):
         from coopuq.report.table1 import write_table1
 
         sweep_dir = Path(config.hydra.sweep.dir)
-        paths = write_table1(sweep_dir)
+        try:
+            paths = write_table1(sweep_dir)
+        except (ValueError, OSError) as err:
+            print(f"table    skipped: {err}")
+            return
         if not paths:
             return
         for p in paths:
@@ -25,5 +29,5 @@ class Table1Callback(Callback):
             fig = fig4_from_sweep(sweep_dir)
             if fig is not None:
                 print(f"figure   {fig}")
-        except (ValueError, FileNotFoundError) as err:
+        except (ValueError, OSError) as err:  # a refused checkpoint is a CheckpointError
             print(f"figure   skipped: {err}")

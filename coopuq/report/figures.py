@@ -2,25 +2,22 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from coopuq.data.windows import WindowConfig, WindowDataset
-from coopuq.lit.module import load_predictor
+from coopuq.io import atomic_write
+from coopuq.jobs.predict import TRAINED_AS
+from coopuq.lit.checkpoint import load_predictor
 from coopuq.models.cooperative import CooperativePredictor
 from coopuq.models.sogmp import PredictorConfig
+from coopuq.report.table1 import collect
 
 
 def _jobs(sweep_dir: Path) -> dict[str, dict]:
-    out = {}
-    for path in sorted(Path(sweep_dir).rglob("metrics.json")):
-        data = json.loads(path.read_text())
-        if data.get("job") == "predict":
-            out[data["fusion"]] = data
-    return out
+    return {job["fusion"]: job for job in collect(sweep_dir)}
 
 
 def pick_window(ds: WindowDataset, rng: np.random.Generator, tries: int = 200) -> int:
@@ -54,8 +51,10 @@ def fig4(
     root = Path(coop_job["dataset"])
     cfg_none = PredictorConfig(**none_job["predictor"])
     cfg_coop = PredictorConfig(**coop_job["predictor"])
-    base = load_predictor(Path(none_job["checkpoint"]), cfg_none, "none").model
-    coop_train = load_predictor(Path(coop_job["checkpoint"]), cfg_coop, coop_job["fusion"]).model
+    # `checkpoint` comes from a metrics.json: loaded weights-only, so it cannot run code
+    base = load_predictor(Path(none_job["checkpoint"]), cfg_none, "none")
+    trained_as = TRAINED_AS[coop_job["fusion"]]
+    coop_train = load_predictor(Path(coop_job["checkpoint"]), cfg_coop, trained_as)
     fusion = coop_job["fusion"]
     aggregate = "uncertainty" if fusion in ("early", "late") else "none"
     coop = CooperativePredictor(cfg_coop, fusion, aggregate)
@@ -99,7 +98,8 @@ def fig4(
     )
     fig.tight_layout()
     out = Path(out)
-    fig.savefig(out, dpi=110)
+    with atomic_write(out, owner="report") as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
     return out
 

@@ -14,6 +14,7 @@ import json
 import math
 from pathlib import Path
 
+from coopuq.io import write_text_atomic
 from coopuq.report.paper import METHOD_NAMES, ORDER, TABLE1
 
 CONDITIONS = (("no_delay", ""), ("delay", "_delay"), ("noise", "_noise"))
@@ -30,14 +31,29 @@ COLUMNS = [
 ]
 
 
+def _read_metrics(path: Path) -> dict:
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ValueError(f"{path}: not valid JSON ({err})") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: not a JSON object")
+    return data
+
+
 def collect(sweep_dir: Path) -> list[dict]:
-    """All prediction-job metrics under `sweep_dir` (recursively), in a stable order."""
+    """All prediction-job metrics under `sweep_dir` (recursively), in a stable order; a
+    metrics.json that is not valid or lacks a field the table needs is a one-line error."""
     out = []
     for path in sorted(Path(sweep_dir).rglob("metrics.json")):
-        data = json.loads(path.read_text())
-        if data.get("job") == "predict":
-            data["_path"] = str(path)
-            out.append(data)
+        data = _read_metrics(path)
+        if data.get("job") != "predict":
+            continue
+        missing = [k for k in ("fusion", "rows") if k not in data]
+        if missing or not isinstance(data.get("rows"), list):
+            raise ValueError(f"{path}: a predict job's metrics without {missing or ['rows']}")
+        data["_path"] = str(path)
+        out.append(data)
     return out
 
 
@@ -172,14 +188,18 @@ def write_table1(sweep_dir: Path) -> list[Path]:
     jobs = collect(sweep_dir)
     if not jobs:
         return []
-    table = rows(jobs)
+    try:
+        table = rows(jobs)
+    except (KeyError, TypeError, IndexError) as err:
+        raise ValueError(
+            f"{sweep_dir}: a predict job's metrics.json has an unexpected layout "
+            f"({type(err).__name__}: {err})"
+        ) from None
     paths = []
     for name, text in (
         ("table1.md", markdown(table)),
         ("table1.csv", csv_text(table)),
         ("table1.tex", latex(table)),
     ):
-        path = sweep_dir / name
-        path.write_text(text)
-        paths.append(path)
+        paths.append(write_text_atomic(sweep_dir / name, text, owner="report"))
     return paths
