@@ -17,9 +17,12 @@ from pathlib import Path
 import torch
 
 from coopuq.data.build import DatasetConfig, build_dataset
+from coopuq.data.inspect import verify
 from coopuq.data.windows import WindowConfig
-from coopuq.lit.evaluate import EvalConfig, evaluate_metrics, measure_bandwidth, measure_fps
+from coopuq.io import write_json_atomic
+from coopuq.lit import fields
 from coopuq.lit.checkpoint import CHECKPOINT, load_predictor
+from coopuq.lit.evaluate import EvalConfig, evaluate_metrics, measure_bandwidth, measure_fps
 from coopuq.lit.train import TrainConfig, train_predictor
 from coopuq.models.cooperative import CooperativePredictor
 from coopuq.models.sogmp import PredictorConfig
@@ -51,6 +54,12 @@ class PredictJob:
     def __post_init__(self):
         if self.fusion not in TRAINED_AS:
             raise ValueError(f"fusion must be one of {sorted(TRAINED_AS)}, got {self.fusion!r}")
+        for name, cls in (("train", TrainConfig), ("eval", EvalConfig)):
+            if not isinstance(getattr(self, name), cls):
+                raise ValueError(f"{name} must be a {cls.__name__}")
+        fields.integer("seed", self.seed, minimum=0)
+        fields.integer("threads", self.threads, minimum=1)
+        fields.integer("data.workers", self.dataset_workers, minimum=1)
         bad = [a for a in self.aggregates if a not in AGGREGATES[self.fusion]]
         if bad:
             raise ValueError(
@@ -85,7 +94,11 @@ def prepare(job: PredictJob) -> tuple[Path, Path, str]:
     ds_cfg = job.dataset.to_dict()
     ds_key = artifact_key("dataset", ds_cfg)
     ds_dir = store.get_or_build(
-        ds_key, ds_cfg, lambda d: build_dataset(job.dataset, d, workers=job.dataset_workers)
+        ds_key,
+        ds_cfg,
+        lambda d: build_dataset(job.dataset, d, workers=job.dataset_workers),
+        check=verify,
+        resumable=True,
     )
     trained_as = TRAINED_AS[job.fusion]
     pred_cfg = {
@@ -148,9 +161,7 @@ def run(job: PredictJob) -> dict:
         "predictor": dataclasses.asdict(job.predictor),
         "elapsed_s": time.perf_counter() - t0,
     }
-    tmp = out / "metrics.json.tmp"
-    tmp.write_text(json.dumps(metrics, indent=2))
-    tmp.replace(out / "metrics.json")
+    write_json_atomic(out / "metrics.json", fields.json_ready(metrics), owner="predict")
     print(f"metrics  {out / 'metrics.json'}")
     return metrics
 
