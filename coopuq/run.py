@@ -1,4 +1,7 @@
-"""`python -m coopuq.run`: the Hydra entry point. Hydra stays here; the jobs take typed objects."""
+"""`python -m coopuq.run`: the Hydra entry point. Hydra stays here; the jobs take typed objects.
+
+A bad value is one line on stderr and exit status 2; Ctrl-C is one line and status 130.
+"""
 
 from __future__ import annotations
 
@@ -33,7 +36,7 @@ def build_episodes_job(data: dict):
         env=env,
         scale=scale,
         render=_typed(RenderConfig, data["render"], "render"),
-        seed=int(data["seed"]),
+        seed=data["seed"],
         policy=str(data["policy"]),
         out_dir=Path(data["out_dir"]),
     )
@@ -42,6 +45,7 @@ def build_episodes_job(data: dict):
 def build_predict_job(data: dict):
     from coopuq.data.cli import dataset_config_from
     from coopuq.jobs.predict import PredictJob
+    from coopuq.lit import fields
     from coopuq.lit.evaluate import EvalConfig
     from coopuq.lit.train import TrainConfig
     from coopuq.models.sogmp import PredictorConfig
@@ -54,6 +58,7 @@ def build_predict_job(data: dict):
     predictor = getattr(PredictorConfig, preset)(past=past, future=future)
     train = _typed(TrainConfig, {**scale.get("train", {}), **data["train"]}, "train")
     evaluation = _typed(EvalConfig, {**scale.get("eval", {}), **data["eval"]}, "eval")
+    fields.integer("seed", data["seed"], minimum=0)
     return PredictJob(
         dataset=dataset_config_from(scale, data["data"], data["seed"]),
         predictor=predictor,
@@ -61,9 +66,9 @@ def build_predict_job(data: dict):
         aggregates=tuple(data["fusion"].get("aggregates") or ()),
         train=train,
         eval=evaluation,
-        seed=int(data["seed"]),
-        dataset_workers=int(data["data"]["workers"]),
-        threads=int(data["threads"]),
+        seed=data["seed"],
+        dataset_workers=data["data"]["workers"],
+        threads=data["threads"],
         cache_dir=Path(data["cache_dir"]),
         out_dir=Path(data["out_dir"]),
     )
@@ -82,13 +87,28 @@ def run_job(cfg: DictConfig):
     raise ValueError(f"job must be predict or episodes, got {data['job']!r}")
 
 
+def _interrupted() -> None:
+    print("coopuq: interrupted", file=sys.stderr)
+    sys.exit(130)
+
+
 @hydra.main(config_path=str(config_dir()), config_name="config", version_base="1.3")
-def main(cfg: DictConfig) -> dict | None:
+def _hydra_main(cfg: DictConfig) -> dict | None:
     try:
         return run_job(cfg)
-    except (ValueError, FileNotFoundError) as err:
+    except (ValueError, OSError) as err:  # FileNotFoundError, PermissionError, ... name paths
         print(f"coopuq: error: {err}", file=sys.stderr)
         sys.exit(2)
+    except KeyboardInterrupt:
+        _interrupted()
+
+
+def main() -> dict | None:
+    """The console script: Ctrl-C while Hydra composes the config is one line too."""
+    try:
+        return _hydra_main()
+    except KeyboardInterrupt:
+        _interrupted()
 
 
 if __name__ == "__main__":

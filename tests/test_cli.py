@@ -1,12 +1,19 @@
-"""`python -m coopuq.run` end to end, its errors, and the configs shipped inside the wheel."""
+"""`python -m coopuq.run` end to end, its errors, Ctrl-C, and the configs shipped inside the
+wheel. (More bad values, in-process: tests/test_jobs_errors.py.)"""
 
 import json
+import os
+import signal
 import subprocess
 import sys
+import threading
+import time
 import zipfile
 from pathlib import Path
 
 import pytest
+
+from coopuq.report.__main__ import main as report_main
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -48,22 +55,17 @@ def test_same_seed_same_metrics(tmp_path):
     assert ma == mb
 
 
-@pytest.mark.parametrize(
-    "override, needle",
-    [
-        ("scenario.num_pedestrians=[10,5]", "num_pedestrians must be a range"),
-        ("render.format=avi", "render.format must be gif or mp4"),
-        ("policy=teleport", "unknown policy 'teleport'"),
-    ],
-)
-def test_bad_values_give_one_line_and_exit_2(tmp_path, override, needle):
+def test_bad_values_give_one_line_and_exit_2(tmp_path):
     r = run(
-        ["job=episodes", "scale=smoke", override, f"hydra.run.dir={tmp_path / 'x'}"], cwd=tmp_path
+        ["job=episodes", "scale=smoke", "render.format=avi", f"hydra.run.dir={tmp_path / 'x'}"],
+        cwd=tmp_path,
     )
     assert r.returncode == 2
     lines = [ln for ln in r.stderr.strip().splitlines() if ln.strip()]
-    assert lines[-1].startswith("coopuq: error:") and needle in lines[-1]
+    assert lines[-1].startswith("coopuq: error:")
+    assert "render.format must be gif or mp4" in lines[-1]
     assert "Traceback" not in r.stderr
+    assert not (tmp_path / "x" / "metrics.json").exists()
 
 
 def test_wheel_ships_the_configs(tmp_path):
@@ -121,18 +123,103 @@ def test_wheel_ships_the_configs(tmp_path):
     assert "num_pedestrians" in r.stdout
 
 
-@pytest.mark.parametrize(
-    "overrides, needle",
-    [
-        (["fusion=early", "fusion.aggregates=[max]"], "fusion=early supports aggregate in"),
-        (["scale.predictor=huge"], "scale.predictor must be smoke, demo or paper"),
-        (["job=dance"], "job must be predict or episodes"),
-    ],
-)
-def test_bad_predict_job_values(tmp_path, overrides, needle):
-    r = run(
-        ["scale=smoke", *overrides, f"cache_dir={tmp_path}", f"hydra.run.dir={tmp_path / 'x'}"],
+# --- the prediction job end to end at smoke scale, with the smallest sizes ----------------
+
+TINY = [
+    "scale=smoke",
+    "fusion=none",
+    "threads=1",
+    "data.workers=1",
+    "train.progress=false",
+    "scale.train.max_steps=2",
+    "scale.train.val_every=2",
+    "scale.eval.windows=8",
+    "scale.eval.fps_windows=2",
+    "scale.eval.fps_repeats=1",
+]
+
+
+@pytest.fixture(scope="module")
+def smoke_cache(tmp_path_factory):
+    """One short prediction job (no cooperation): its cache and output directory."""
+    base = tmp_path_factory.mktemp("e2e")
+    out = base / "run"
+    r = run([*TINY, f"cache_dir={base / 'cache'}", f"hydra.run.dir={out}"], cwd=base)
+    assert r.returncode == 0, r.stderr[-3000:]
+    return base / "cache", out
+
+
+def test_a_short_prediction_job_end_to_end(smoke_cache, capsys):
+    cache, out = smoke_cache
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["fusion"] == "none" and metrics["train"]["steps"] == 2
+    (row,) = metrics["rows"]
+    assert len(row["conditions"]["no_delay"]["ssim"]["mean"]) == 5
+    ckpt = Path(metrics["checkpoint"])
+    assert ckpt.name == "model.pt" and ckpt.with_suffix(".json").is_file()
+    for entry in (ckpt.parent, Path(metrics["dataset"])):
+        done = json.loads((entry / "DONE.json").read_text())
+        assert entry.parent == cache and done["files"]
+    assert report_main([str(out), "--no-figure"]) == 0
+    assert "| SOGMP++ | No cooperation | 1 |" in (out / "table1.md").read_text()
+
+
+def _read_into(stream, sink: list[str]) -> None:
+    for chunk in iter(lambda: stream.read(1), ""):
+        sink.append(chunk)
+
+
+def test_ctrl_c_during_training_exits_130_and_keeps_nothing(smoke_cache, tmp_path):
+    """A real SIGINT while Lightning trains: one line, exit 130, no checkpoint, no DONE.json
+    for the predictor (the dataset, finished before, stays cached)."""
+    cache, _ = smoke_cache
+    args = [
+        *TINY,
+        "train.progress=true",  # the bar says when training has started
+        "scale.train.max_steps=100000",
+        "scale.train.val_every=100000",
+        f"cache_dir={cache}",
+        f"hydra.run.dir={tmp_path / 'run'}",
+    ]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "coopuq.run", *args],
         cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        # a shell that started these tests in the background may have SIGINT ignored, and
+        # children inherit that; Ctrl-C in a terminal is delivered with its default action
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
-    assert r.returncode == 2, r.stderr[-2000:]
-    assert needle in r.stderr.strip().splitlines()[-1] and "Traceback" not in r.stderr
+    out, err = [], []
+    readers = [
+        threading.Thread(target=_read_into, args=(proc.stdout, out), daemon=True),
+        threading.Thread(target=_read_into, args=(proc.stderr, err), daemon=True),
+    ]
+    for t in readers:
+        t.start()
+    try:
+        deadline = time.monotonic() + 300
+        while "Epoch 0" not in "".join(out) + "".join(err):
+            assert proc.poll() is None, "".join(err)[-3000:]
+            assert time.monotonic() < deadline, "training did not start"
+            time.sleep(0.2)
+        time.sleep(1.0)
+        proc.send_signal(signal.SIGINT)
+        code = proc.wait(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    for t in readers:
+        t.join(timeout=10)
+    stderr = "".join(err)
+    assert code == 130, stderr[-3000:]
+    lines = [ln for ln in stderr.replace("\r", "\n").splitlines() if ln.strip()]
+    assert lines[-1] == "coopuq: interrupted" and "Traceback" not in stderr
+    predictors = [d for d in cache.glob("predictor-*") if d.is_dir()]
+    interrupted = [d for d in predictors if not (d / "DONE.json").exists()]
+    assert len(predictors) == 2 and len(interrupted) == 1
+    assert not (interrupted[0] / "model.pt").exists()
+    assert not (tmp_path / "run" / "metrics.json").exists()
+    assert all((d / "DONE.json").exists() for d in cache.glob("dataset-*") if d.is_dir())

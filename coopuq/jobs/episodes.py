@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import json
+import importlib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -10,10 +10,16 @@ import numpy as np
 from tqdm import tqdm
 
 from coopuq.baselines.navmesh import NavMeshPolicy
+from coopuq.io import write_json_atomic
+from coopuq.lit import fields
 from coopuq.metrics import robot_outcomes, summarize
 from coopuq.sim.env import CoopNavEnv
 from coopuq.sim.episode import EpisodeRecord, run_episode
 from coopuq.sim.scenarios import EnvConfig
+
+POLICIES = {"navmesh": NavMeshPolicy}
+FORMATS = ("gif", "mp4")
+MIN_RENDER_SIZE = 32  # the renderer's smallest image
 
 
 @dataclass(frozen=True)
@@ -23,12 +29,22 @@ class ScaleConfig:
     max_steps: int = 400
     render_size: int = 480
 
+    def __post_init__(self):
+        fields.integer("scale.episodes", self.episodes, minimum=1)
+        fields.integer("scale.max_steps", self.max_steps, minimum=1)
+        fields.integer("scale.render_size", self.render_size, minimum=MIN_RENDER_SIZE)
+
 
 @dataclass(frozen=True)
 class RenderConfig:
     enabled: bool = True
     format: str = "gif"
     episodes: int = 1
+
+    def __post_init__(self):
+        fields.flag("render.enabled", self.enabled)
+        fields.choice("render.format", self.format, FORMATS)
+        fields.integer("render.episodes", self.episodes, minimum=0)
 
 
 @dataclass(frozen=True)
@@ -40,8 +56,26 @@ class EpisodesJob:
     policy: str = "navmesh"
     out_dir: Path = Path("runs/episodes")
 
+    def __post_init__(self):
+        if self.policy not in POLICIES:
+            raise ValueError(f"unknown policy {self.policy!r}; available: {sorted(POLICIES)}")
+        fields.integer("seed", self.seed, minimum=0)
 
-POLICIES = {"navmesh": NavMeshPolicy}
+    @property
+    def renders(self) -> bool:
+        return self.render.enabled and self.render.episodes > 0
+
+
+def check_video_backend() -> None:
+    """MP4 needs the ffmpeg that the `video` extra installs; refuse before anything runs."""
+    try:
+        ffmpeg = importlib.import_module("imageio_ffmpeg")
+        ffmpeg.get_ffmpeg_exe()
+    except (ImportError, RuntimeError, OSError):
+        raise ValueError(
+            "render.format=mp4 needs ffmpeg: pip install coopuq[video] "
+            "(or render.format=gif, or render.enabled=false)"
+        ) from None
 
 
 def _describe(ep: EpisodeRecord, index: int) -> str:
@@ -64,17 +98,15 @@ def _format_summary(stats: dict) -> str:
 
 def run(job: EpisodesJob) -> dict:
     """Run the job; writes episode_000.<format>, metrics.json into `job.out_dir`."""
-    if job.policy not in POLICIES:
-        raise ValueError(f"unknown policy {job.policy!r}; available: {sorted(POLICIES)}")
-    if job.render.format not in ("gif", "mp4"):
-        raise ValueError(f"render.format must be gif or mp4, got {job.render.format!r}")
+    if job.renders and job.render.format == "mp4":
+        check_video_backend()
     out = Path(job.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     env = CoopNavEnv(job.env)
     policy = POLICIES[job.policy](rng=np.random.default_rng(job.seed))
     episodes, rendered = [], []
     for k in tqdm(range(job.scale.episodes), desc=f"{job.env.scenario} episodes", unit="ep"):
-        record = job.render.enabled and k < job.render.episodes
+        record = job.renders and k < job.render.episodes
         ep = run_episode(
             env, policy, seed=job.seed + k, record_states=record, reset_policy=policy.reset
         )
@@ -103,9 +135,7 @@ def run(job: EpisodesJob) -> dict:
         "rendered": rendered,
         "per_robot": [robot_outcomes(ep) for ep in episodes],
     }
-    tmp = out / "metrics.json.tmp"
-    tmp.write_text(json.dumps(metrics, indent=2))
-    tmp.replace(out / "metrics.json")
+    write_json_atomic(out / "metrics.json", fields.json_ready(metrics), owner="episodes")
     for p in rendered:
         print(f"rendered {p}")
     print(f"metrics  {out / 'metrics.json'}")
