@@ -125,18 +125,21 @@ def test_wheel_ships_the_configs(tmp_path):
 
 # --- the prediction job end to end at smoke scale, with the smallest sizes ----------------
 
-TINY = [
-    "scale=smoke",
-    "fusion=none",
-    "threads=1",
-    "data.workers=1",
-    "train.progress=false",
-    "scale.train.max_steps=2",
-    "scale.train.val_every=2",
-    "scale.eval.windows=8",
-    "scale.eval.fps_windows=2",
-    "scale.eval.fps_repeats=1",
-]
+
+def tiny(steps: int = 2, progress: bool = False) -> list[str]:
+    """Overrides for a prediction job with the smallest sizes (no cooperation)."""
+    return [
+        "scale=smoke",
+        "fusion=none",
+        "threads=1",
+        "data.workers=1",
+        f"train.progress={str(progress).lower()}",
+        f"scale.train.max_steps={steps}",
+        f"scale.train.val_every={steps}",
+        "scale.eval.windows=8",
+        "scale.eval.fps_windows=2",
+        "scale.eval.fps_repeats=1",
+    ]
 
 
 @pytest.fixture(scope="module")
@@ -144,7 +147,7 @@ def smoke_cache(tmp_path_factory):
     """One short prediction job (no cooperation): its cache and output directory."""
     base = tmp_path_factory.mktemp("e2e")
     out = base / "run"
-    r = run([*TINY, f"cache_dir={base / 'cache'}", f"hydra.run.dir={out}"], cwd=base)
+    r = run([*tiny(), f"cache_dir={base / 'cache'}", f"hydra.run.dir={out}"], cwd=base)
     assert r.returncode == 0, r.stderr[-3000:]
     return base / "cache", out
 
@@ -174,10 +177,7 @@ def test_ctrl_c_during_training_exits_130_and_keeps_nothing(smoke_cache, tmp_pat
     for the predictor (the dataset, finished before, stays cached)."""
     cache, _ = smoke_cache
     args = [
-        *TINY,
-        "train.progress=true",  # the bar says when training has started
-        "scale.train.max_steps=100000",
-        "scale.train.val_every=100000",
+        *tiny(steps=100_000, progress=True),  # the bar says when training has started
         f"cache_dir={cache}",
         f"hydra.run.dir={tmp_path / 'run'}",
     ]
