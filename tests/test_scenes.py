@@ -1,5 +1,8 @@
 """Scripted scenes: the YAML format and invalid scenes named by their problem."""
 
+import re
+from pathlib import Path
+
 import numpy as np
 import pytest
 import yaml
@@ -75,7 +78,10 @@ def test_clockwise_obstacle_is_accepted_and_made_ccw():
             {"pedestrians": [{"start": [8, 8], "radius": 0.3, "speed": 1, "goals": [[20, 1]]}]},
             "pedestrian 0 goal 0 .*outside",
         ),
-        ({"pedestrians": [{"start": [8, 8], "radius": -1, "speed": 1}]}, "radius and speed"),
+        (
+            {"pedestrians": [{"start": [8, 8], "radius": -1, "speed": 1}]},
+            r"pedestrians\[0\].radius must be positive",
+        ),
         ({"robots": [{"start": [1.0, 1.0], "goal": [9.0, 9.0]}]}, r"robots\[0\].start"),
         ({"robots": [{"start": [1.0, np.nan, 0.0], "goal": [9.0, 9.0]}]}, "NaN"),
         ({"arena": {"width": -1, "height": 3}}, "arena size"),
@@ -121,3 +127,183 @@ def test_scripted_pedestrian_follows_its_goals_around_the_obstacle():
         reached_first |= bool(np.hypot(*(p - [4, 5.5])) < 0.3)
     assert reached_first
     assert np.hypot(*(p - [8, 8])) < 0.2  # the last goal, where it stops
+
+
+# -- bad input is refused with one line naming the field (issue 7) ----------------------------
+
+ROBOT = {"start": [1.0, 1.0, 0.0], "goal": [9.0, 9.0]}
+
+
+def refused(scene) -> str:
+    """The one-line message a bad scene is refused with."""
+    with pytest.raises(ValueError) as info:
+        scene_from_dict(scene)
+    message = str(info.value)
+    assert "\n" not in message
+    return message
+
+
+@pytest.mark.parametrize("field", ["speed", "radius"])
+@pytest.mark.parametrize("value", [np.inf, -np.inf, np.nan, 0.0, -1.0])
+def test_pedestrian_speed_and_radius_must_be_finite_and_positive(field, value):
+    peds = [{"start": [8, 2]}, {"start": [8, 6], field: value}]
+    message = refused(with_(pedestrians=peds))
+    assert f"scene.pedestrians[1].{field}" in message
+
+
+@pytest.mark.parametrize(
+    "peds, robots, match",
+    [
+        ([{"start": [1.2, 1.0], "radius": 0.3}], [ROBOT], "pedestrian 0 start overlaps robot 0"),
+        ([{"start": [1.0, 1.0], "radius": 0.3}], [ROBOT], "pedestrian 0 start overlaps robot 0"),
+        (
+            [{"start": [8, 2]}, {"start": [8, 8]}, {"start": [8.5, 8.2], "radius": 0.3}],
+            [ROBOT],
+            "pedestrian 2 start overlaps pedestrian 1 start",
+        ),
+        (
+            [{"start": [8, 8]}],
+            [ROBOT, {"start": [8.2, 7.6, 0.0], "goal": [1.0, 9.0]}],
+            "pedestrian 0 start overlaps robot 1 start",
+        ),
+    ],
+)
+def test_bodies_overlapping_at_their_starts_are_refused(peds, robots, match):
+    assert match in refused(with_(pedestrians=peds, robots=robots))
+
+
+def test_bodies_that_only_touch_are_accepted():
+    # radii 0.2 + 0.3 and centres exactly 0.5 m apart
+    scene = scene_from_dict(with_(pedestrians=[{"start": [1.5, 1.0], "radius": 0.3}]))
+    assert len(scene.pedestrians) == 1
+
+
+@pytest.mark.parametrize(
+    "changes, match",
+    [
+        ({"pedestrians": 5}, "scene.pedestrians must be a list"),
+        ({"pedestrians": "abc"}, "scene.pedestrians must be a list"),
+        ({"pedestrians": {"start": [8, 2]}}, "scene.pedestrians must be a list"),
+        ({"robots": 3}, "scene.robots must be a list"),
+        ({"obstacles": 1.5}, "scene.obstacles must be a list"),
+        ({"arena": 10}, "scene.arena must be a mapping"),
+        ({"arena": {"width": 10}}, r"scene.arena: missing required key\(s\) \['height'\]"),
+        ({"arena": {"width": 10, "height": 10, "depth": 3}}, r"scene.arena: unknown key.*depth"),
+        ({"arena": {"width": True, "height": 10}}, "scene.arena.width must be a number"),
+        ({"arena": {"width": "10", "height": 10}}, "scene.arena.width must be a number"),
+        ({"arena": {"width": np.inf, "height": 10}}, "scene.arena.width must be a finite"),
+        ({"arena": {"width": 10**400, "height": 10}}, "scene.arena.width must be a number"),
+        ({"arena": {"width": 1e300, "height": 1e300}}, "larger than 10000 m"),
+        ({"robots": [{"start": [1, 1, 0], "goal": [9, 9], "speed": 1}]}, r"robots\[0\]: unknown"),
+        ({"robots": [{"start": [1, 1, 0]}]}, r"robots\[0\]: missing required key\(s\) \['goal'\]"),
+        ({"robots": ["robot"]}, r"scene.robots\[0\] must be a mapping"),
+        ({"robots": [{"start": [[1, 1, 0], [2, 2, 0]], "goal": [9, 9]}]}, r"robots\[0\].start"),
+        ({"robots": [{"start": [1, True, 0], "goal": [9, 9]}]}, r"robots\[0\].start must be"),
+        ({"robots": [{"start": ["1", "1", "0"], "goal": [9, 9]}]}, r"robots\[0\].start must be"),
+        ({"robots": [{"start": [1, 1, 1 + 2j], "goal": [9, 9]}]}, r"robots\[0\].start must be"),
+        ({"robots": [{"start": [1, 1, None], "goal": [9, 9]}]}, r"robots\[0\].start must be"),
+        ({"robots": [{"start": [1, 1, 1e300], "goal": [9, 9]}]}, r"robot 0 start heading"),
+        ({"robots": [{"start": [1, 1, 0], "goal": [9, np.inf]}]}, r"robots\[0\].goal.*NaN or inf"),
+        ({"pedestrians": [{"start": [8, 2], "speeed": 2}]}, r"pedestrians\[0\]: unknown.*speeed"),
+        ({"pedestrians": [{"radius": 0.3}]}, r"pedestrians\[0\]: missing.*start"),
+        ({"pedestrians": [{"start": [8, 2], "speed": "fast"}]}, r"pedestrians\[0\].speed must be"),
+        ({"pedestrians": [{"start": [8, 2], "speed": "1e3"}]}, "write 1.0e"),
+        ({"pedestrians": [{"start": [8, 2], "goals": [8, 8]}]}, r"pedestrians\[0\].goals"),
+        ({"pedestrians": [{"start": [8, 2], "goals": []}]}, r"pedestrians\[0\].goals"),
+        ({"pedestrians": [{"start": [8, 2], "goals": [[8, 8], [1]]}]}, r"pedestrians\[0\].goals"),
+        ({"obstacles": [[[3, 3], [5, 3], [5, np.nan]]]}, r"obstacles\[0\].*NaN"),
+        ({"obstacles": [[3, 3, 5, 3]]}, r"scene.obstacles\[0\] must be"),
+        ({"layout": ["office"]}, "scene.layout must be a name"),
+    ],
+)
+def test_wrong_types_and_shapes_are_refused_naming_the_field(changes, match):
+    assert re.search(match, refused(with_(**changes)))
+
+
+def test_keys_that_are_not_names_are_refused():
+    assert "scene: unknown key(s) ['1']" in refused({**BASE, 1: "x"})
+
+
+def test_refused_values_are_quoted_short_and_on_one_line():
+    message = refused(with_(layout=np.zeros((50, 50))))
+    assert "shape (50, 50)" in message and len(message) < 200
+    message = refused(with_(pedestrians="line one\nline two" * 20))
+    assert len(message) < 200
+
+
+def test_a_scene_that_is_not_a_mapping_is_refused():
+    for bad in (None, [], "arena", 5):
+        with pytest.raises(ValueError, match="scene must be a mapping"):
+            scene_from_dict(bad)
+
+
+@pytest.mark.parametrize(
+    "content, match",
+    [
+        (
+            b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR\xff\xfe",
+            "not a scene file: byte 0 .0x89. is not UTF-8",
+        ),
+        (
+            b"arena: {width: 10\n",
+            "not valid YAML: expected .* but got '<stream end>' .line 2",
+        ),
+        (b"arena: \x00", "not valid YAML: unacceptable character"),
+        (b"", "scene must be a mapping, got NoneType"),
+        (b"- 1\n- 2\n", "scene must be a mapping, got list"),
+        (b"[" * 2000 + b"]" * 2000, "nested too deeply|not valid YAML|scene must be a mapping"),
+    ],
+)
+def test_unreadable_scene_files_give_one_line_naming_the_file(tmp_path, content, match):
+    path = tmp_path / "scene.yaml"
+    path.write_bytes(content)
+    with pytest.raises(ValueError) as info:
+        load_scene(path)
+    message = str(info.value)
+    assert message.startswith(f"{path}: ") and "\n" not in message
+    assert re.search(match, message), message
+
+
+def test_a_directory_is_not_a_scene_file(tmp_path):
+    with pytest.raises(ValueError, match=f"{tmp_path}: not a scene file .not a regular file."):
+        load_scene(tmp_path)
+
+
+def test_scene_files_cannot_construct_python_objects(tmp_path):
+    marker = tmp_path / "ran"
+    path = tmp_path / "evil.yaml"
+    path.write_text(f"arena: !!python/object/apply:os.system ['touch {marker}']\nrobots: []\n")
+    with pytest.raises(ValueError, match="evil.yaml: not valid YAML: could not determine"):
+        load_scene(path)
+    assert not marker.exists()
+
+
+def test_scene_loading_uses_only_safe_yaml():
+    import coopuq.sim.scenarios as scenarios
+    import coopuq.sim.scene as scene
+    import coopuq.sim.yaml_file as yaml_file
+
+    for module in (scene, scenarios, yaml_file):
+        source = Path(module.__file__).read_text()
+        assert "yaml.load(" not in source and "yaml.unsafe_load" not in source
+        assert "yaml.full_load" not in source and "Loader=" not in source
+
+
+def test_unreachable_scripted_pedestrian_goal_is_refused_at_reset():
+    # goal 1 lies in a pocket closed by four walls: the pedestrian could never get there
+    pocket = [
+        [[4, 4], [6, 4], [6, 4.5], [4, 4.5]],
+        [[4, 5.5], [6, 5.5], [6, 6], [4, 6]],
+        [[3.5, 4], [4, 4], [4, 6], [3.5, 6]],
+        [[6, 4], [6.5, 4], [6.5, 6], [6, 6]],
+    ]
+    env = parallel_env("test", num_robots=1)
+    scene = with_(
+        obstacles=pocket,
+        pedestrians=[{"start": [8, 8], "radius": 0.3, "goals": [[1, 8], [5, 5]]}],
+    )
+    with pytest.raises(ValueError, match="pedestrian 0 goal 1 at .5.00, 5.00. cannot be reached"):
+        env.reset(options={"scene": scene})
+    scene["pedestrians"][0]["goals"] = [[5, 5]]
+    with pytest.raises(ValueError, match="pedestrian 0 goal 0 .* from its start"):
+        env.reset(options={"scene": scene})

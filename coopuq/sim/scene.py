@@ -22,10 +22,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from coopuq.geometry import point_segment_distance
+from coopuq.sim.checks import describe, real_number
 from coopuq.sim.navigation import ensure_ccw, is_convex_polygon, points_in_convex_polygons
+from coopuq.sim.yaml_file import read_yaml
 
 
 @dataclass(frozen=True)
@@ -76,58 +77,133 @@ class Scene:
         }
 
 
-def _array(value, shape_tail: tuple[int, ...], what: str) -> np.ndarray:
+_SCENE_KEYS = ("arena", "obstacles", "robots", "pedestrians", "layout")
+_ARENA_KEYS = ("width", "height")
+_ROBOT_KEYS = ("start", "goal")
+_PEDESTRIAN_KEYS = ("start", "radius", "speed", "goals")
+DEFAULT_PEDESTRIAN_RADIUS, DEFAULT_PEDESTRIAN_SPEED = 0.35, 1.2
+MAX_ARENA_SIDE = 10_000.0  # metres
+
+
+def _numeric(value, depth: int) -> bool:
+    """Whether `value` is nested lists (or an array) `depth` deep of real numbers."""
+    if isinstance(value, np.ndarray):
+        return value.dtype.kind in "iuf" and value.ndim == depth
+    if depth == 0:
+        return real_number(value) is not None
+    return isinstance(value, (list, tuple)) and all(_numeric(v, depth - 1) for v in value)
+
+
+def _number_hint(value) -> str:
+    """YAML 1.1 reads `1e3` (an exponent without a dot) as text: say so when that happened."""
+    if not (isinstance(value, str) and "e" in value.lower()):
+        return ""
+    try:
+        float(value)
+    except ValueError:
+        return ""
+    return " (text: YAML reads an exponent without a dot, like 1e3, as text; write 1.0e+3)"
+
+
+def _number(value, what: str) -> float:
+    number = real_number(value)
+    if number is None:
+        raise ValueError(f"{what} must be a number, got {describe(value)}{_number_hint(value)}")
+    if not np.isfinite(number):
+        raise ValueError(f"{what} must be a finite number, got {number}")
+    return number
+
+
+def _positive(value, what: str) -> float:
+    number = _number(value, what)
+    if number <= 0:
+        raise ValueError(f"{what} must be positive, got {number:g}")
+    return number
+
+
+def _array(value, shape: tuple[int | None, ...], what: str) -> np.ndarray:
+    """A finite float array of exactly `shape` (None: any length >= 1) from nested lists."""
+    dims = ", ".join("N" if s is None else str(s) for s in shape)
+    if not _numeric(value, len(shape)):
+        raise ValueError(
+            f"{what} must be a list of numbers of shape ({dims}), got {describe(value)}"
+        )
     try:
         arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as err:
-        raise ValueError(f"{what}: expected numbers, got {value!r}") from err
-    if arr.shape[arr.ndim - len(shape_tail) :] != shape_tail or arr.ndim < len(shape_tail):
+    except OverflowError:  # integers beyond the float range
+        raise ValueError(f"{what}: contains a number too large for a float") from None
+    except ValueError:  # ragged nesting
         raise ValueError(
-            f"{what}: expected shape (..., {', '.join(map(str, shape_tail))}), got {arr.shape}"
-        )
+            f"{what} must be a list of numbers of shape ({dims}), got {describe(value)}"
+        ) from None
+    if arr.ndim != len(shape) or any(
+        s != d if s is not None else d < 1 for s, d in zip(shape, arr.shape, strict=True)
+    ):
+        raise ValueError(f"{what}: expected shape ({dims}), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{what}: contains NaN or inf")
     return arr
+
+
+def _mapping(value, what: str, allowed: tuple[str, ...], required: tuple[str, ...]) -> Mapping:
+    """A mapping with only `allowed` keys and all `required` ones."""
+    if not isinstance(value, Mapping):
+        raise ValueError(
+            f"{what} must be a mapping with keys {list(allowed)}, got {describe(value)}"
+        )
+    unknown = sorted(str(k) for k in value if k not in allowed)
+    if unknown:
+        raise ValueError(f"{what}: unknown key(s) {unknown}; valid: {list(allowed)}")
+    missing = [k for k in required if k not in value]
+    if missing:
+        raise ValueError(f"{what}: missing required key(s) {missing}")
+    return value
+
+
+def _list(value, what: str) -> list:
+    """A YAML list (absent or null: empty)."""
+    if value is None:
+        return []
+    if not isinstance(value, (list, tuple)):
+        raise ValueError(f"{what} must be a list, got {describe(value)}")
+    return list(value)
+
+
+def _pedestrian(p, i: int) -> PedestrianSpec:
+    what = f"scene.pedestrians[{i}]"
+    p = _mapping(p, what, _PEDESTRIAN_KEYS, ("start",))
+    goals = p.get("goals")
+    return PedestrianSpec(
+        start=_array(p["start"], (2,), f"{what}.start"),
+        radius=_positive(p.get("radius", DEFAULT_PEDESTRIAN_RADIUS), f"{what}.radius"),
+        speed=_positive(p.get("speed", DEFAULT_PEDESTRIAN_SPEED), f"{what}.speed"),
+        goals=None if goals is None else _array(goals, (None, 2), f"{what}.goals"),
+    )
 
 
 def scene_from_dict(data: Mapping, robot_radius: float = 0.2) -> Scene:
     """Build and validate a scene from the dict/YAML format above (raises ValueError)."""
     if not isinstance(data, Mapping):
         raise ValueError(f"scene must be a mapping, got {type(data).__name__}")
-    unknown = set(data) - {"arena", "obstacles", "robots", "pedestrians", "layout"}
-    if unknown:
-        raise ValueError(f"scene: unknown key(s) {sorted(unknown)}")
-    for key in ("arena", "robots"):
-        if key not in data:
-            raise ValueError(f"scene: missing required key {key!r}")
-    arena = data["arena"]
-    try:
-        width, height = float(arena["width"]), float(arena["height"])
-    except (KeyError, TypeError, ValueError) as err:
-        raise ValueError(f"scene.arena must have numeric width and height, got {arena!r}") from err
+    _mapping(data, "scene", _SCENE_KEYS, ("arena", "robots"))
+    arena = _mapping(data["arena"], "scene.arena", _ARENA_KEYS, _ARENA_KEYS)
+    width = _number(arena["width"], "scene.arena.width")
+    height = _number(arena["height"], "scene.arena.height")
     obstacles = tuple(
-        _array(o, (2,), f"scene.obstacles[{i}]") for i, o in enumerate(data.get("obstacles") or [])
+        _array(o, (None, 2), f"scene.obstacles[{i}]")
+        for i, o in enumerate(_list(data.get("obstacles"), "scene.obstacles"))
     )
-    robots = data["robots"] or []
     starts, goals = [], []
-    for i, r in enumerate(robots):
-        if not isinstance(r, Mapping) or "start" not in r or "goal" not in r:
-            raise ValueError(f"scene.robots[{i}] needs 'start' [x, y, theta] and 'goal' [x, y]")
+    for i, r in enumerate(_list(data["robots"], "scene.robots")):
+        r = _mapping(r, f"scene.robots[{i}]", _ROBOT_KEYS, _ROBOT_KEYS)
         starts.append(_array(r["start"], (3,), f"scene.robots[{i}].start"))
         goals.append(_array(r["goal"], (2,), f"scene.robots[{i}].goal"))
-    peds = []
-    for i, p in enumerate(data.get("pedestrians") or []):
-        if not isinstance(p, Mapping) or "start" not in p:
-            raise ValueError(f"scene.pedestrians[{i}] needs 'start' [x, y]")
-        g = p.get("goals")
-        peds.append(
-            PedestrianSpec(
-                start=_array(p["start"], (2,), f"scene.pedestrians[{i}].start"),
-                radius=float(p.get("radius", 0.35)),
-                speed=float(p.get("speed", 1.2)),
-                goals=None if g is None else _array(g, (2,), f"scene.pedestrians[{i}].goals"),
-            )
-        )
+    peds = [
+        _pedestrian(p, i) for i, p in enumerate(_list(data.get("pedestrians"), "scene.pedestrians"))
+    ]
+    layout = data.get("layout", "custom")
+    if not isinstance(layout, str):
+        raise ValueError(f"scene.layout must be a name (a string), got {describe(layout)}")
     scene = Scene(
         width=width,
         height=height,
@@ -135,7 +211,7 @@ def scene_from_dict(data: Mapping, robot_radius: float = 0.2) -> Scene:
         robot_starts=np.array(starts, dtype=np.float64).reshape(-1, 3),
         robot_goals=np.array(goals, dtype=np.float64).reshape(-1, 2),
         pedestrians=tuple(peds),
-        layout=str(data.get("layout", "custom")),
+        layout=layout,
         robot_radius=robot_radius,
     )
     return validate_scene(scene)
@@ -143,17 +219,11 @@ def scene_from_dict(data: Mapping, robot_radius: float = 0.2) -> Scene:
 
 def load_scene(path: str | Path, robot_radius: float = 0.2) -> Scene:
     """Read a YAML scene file; errors name the file."""
-    path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as err:
-        raise ValueError(f"{path}: cannot read scene file ({err.strerror})") from err
-    except yaml.YAMLError as err:
-        raise ValueError(f"{path}: not valid YAML ({err})") from err
+    data = read_yaml(path, "scene file")
     try:
         return scene_from_dict(data, robot_radius=robot_radius)
     except ValueError as err:
-        raise ValueError(f"{path}: {err}") from err
+        raise ValueError(f"{path}: {err}") from None
 
 
 def _clearance(points: np.ndarray, scene: Scene) -> tuple[np.ndarray, np.ndarray]:
@@ -182,6 +252,61 @@ def _check_disks(points, radii, scene: Scene, labels: list[str]) -> None:
             )
 
 
+def _check_fields(scene: Scene) -> None:
+    """Types, shapes and finiteness of a Scene built in code (scene_from_dict checked its own)."""
+    for name in ("width", "height", "robot_radius"):
+        _positive(getattr(scene, name), f"scene {name}")
+    if max(scene.width, scene.height) > MAX_ARENA_SIDE:
+        raise ValueError(
+            f"arena {scene.width:g} x {scene.height:g} m is larger than {MAX_ARENA_SIDE:g} m "
+            "a side (observations are float32: millimetres up to there)"
+        )
+    n = len(scene.robot_starts)
+    if np.shape(scene.robot_starts) != (n, 3) or np.shape(scene.robot_goals) != (n, 2):
+        raise ValueError(
+            f"scene: robot starts must be (N, 3) and goals (N, 2), got "
+            f"{np.shape(scene.robot_starts)} and {np.shape(scene.robot_goals)}"
+        )
+    if not (np.all(np.isfinite(scene.robot_starts)) and np.all(np.isfinite(scene.robot_goals))):
+        raise ValueError("scene: robot starts and goals must be finite")
+    for i, theta in enumerate(scene.robot_starts[:, 2]):
+        if abs(theta) > 2 * np.pi:
+            raise ValueError(f"robot {i} start heading must be in [-2π, 2π] rad, got {theta:g}")
+    if not isinstance(scene.layout, str):
+        raise ValueError(f"scene layout must be a name (a string), got {describe(scene.layout)}")
+    for i, p in enumerate(scene.pedestrians):
+        _positive(p.radius, f"pedestrian {i} radius")
+        _positive(p.speed, f"pedestrian {i} speed")
+        if np.shape(p.start) != (2,) or not np.all(np.isfinite(p.start)):
+            raise ValueError(f"pedestrian {i} start must be finite (x, y), got {describe(p.start)}")
+        if p.goals is not None and (
+            np.ndim(p.goals) != 2 or np.shape(p.goals)[1] != 2 or not np.all(np.isfinite(p.goals))
+        ):
+            raise ValueError(f"pedestrian {i} goals must be finite (G, 2), got {describe(p.goals)}")
+
+
+def _check_start_overlaps(scene: Scene) -> None:
+    """No two bodies may overlap at t = 0 (centres closer than the sum of their radii)."""
+    n = scene.num_robots
+    labels = [f"robot {i} start" for i in range(n)]
+    labels += [f"pedestrian {k} start" for k in range(len(scene.pedestrians))]
+    centres = np.concatenate(
+        [scene.robot_starts[:, :2], np.array([p.start for p in scene.pedestrians]).reshape(-1, 2)]
+    )
+    radii = np.concatenate(
+        [np.full(n, scene.robot_radius), [float(p.radius) for p in scene.pedestrians]]
+    )
+    distance = np.hypot(*(centres[:, None] - centres[None]).transpose(2, 0, 1))
+    reach = radii[:, None] + radii[None, :]
+    overlaps = np.argwhere(np.triu(distance < reach, 1))
+    if len(overlaps):
+        i, j = overlaps[0]
+        raise ValueError(
+            f"{labels[j]} overlaps {labels[i]}: centres {distance[i, j]:.2f} m apart, "
+            f"radii {radii[j]:g} + {radii[i]:g} m"
+        )
+
+
 def validate_scene(scene: Scene) -> Scene:
     """Check a scene; return it with obstacles made counter-clockwise. Raises ValueError."""
     if (
@@ -189,18 +314,17 @@ def validate_scene(scene: Scene) -> Scene:
         or min(scene.width, scene.height) <= 0
     ):
         raise ValueError(f"arena size must be positive, got {scene.width} x {scene.height}")
+    _check_fields(scene)
     ccw = []
     for i, o in enumerate(scene.obstacles):
         if o.ndim != 2 or o.shape[0] < 3 or not is_convex_polygon(o):
-            raise ValueError(f"obstacle {i} is not a convex polygon: {o.tolist()}")
+            raise ValueError(f"obstacle {i} is not a convex polygon: {describe(o.tolist())}")
         if o.min() < 0 or np.any(o.max(axis=0) > (scene.width, scene.height)):
-            raise ValueError(f"obstacle {i} lies outside the arena: {o.tolist()}")
+            raise ValueError(f"obstacle {i} lies outside the arena: {describe(o.tolist())}")
         ccw.append(ensure_ccw(o))
     scene = Scene(**{**scene.__dict__, "obstacles": tuple(ccw)})
     if scene.num_robots == 0:
         raise ValueError("scene has no robots")
-    if scene.robot_goals.shape[0] != scene.num_robots:
-        raise ValueError("scene: every robot needs exactly one goal")
     r = np.full(scene.num_robots, scene.robot_radius)
     n = scene.num_robots
     _check_disks(scene.robot_starts[:, :2], r, scene, [f"robot {i} start" for i in range(n)])
@@ -213,15 +337,11 @@ def validate_scene(scene: Scene) -> Scene:
         i, j = np.unravel_index(np.argmin(gaps), gaps.shape)
         raise ValueError(f"robots {i} and {j} overlap at their starts")
     for i, p in enumerate(scene.pedestrians):
-        if not (p.radius > 0 and p.speed > 0):
-            raise ValueError(
-                f"pedestrian {i}: radius and speed must be positive, "
-                f"got radius {p.radius}, speed {p.speed}"
-            )
         _check_disks(p.start[None], [p.radius], scene, [f"pedestrian {i} start"])
         if p.goals is not None and len(p.goals):
             labels = [f"pedestrian {i} goal {k}" for k in range(len(p.goals))]
             _check_disks(p.goals, np.full(len(p.goals), p.radius), scene, labels)
+    _check_start_overlaps(scene)
     return scene
 
 

@@ -29,6 +29,27 @@ HUMAN_MASS = 70.0
 ROBOT_MASS = 20.0
 
 
+def check_pedestrian_routes(scene: Scene, graph_for: Callable[[float], NavGraph]) -> None:
+    """Each scripted pedestrian must be able to walk its goals in order.
+
+    Otherwise the episode would stop with an error in the middle, when the pedestrian turns
+    to the unreachable goal. Goals are projected into free space as the crowd does.
+    """
+    for i, p in enumerate(scene.pedestrians):
+        if p.goals is None or not len(p.goals):
+            continue
+        graph = graph_for(float(p.radius))
+        here, where = p.start, "its start"
+        for k, goal in enumerate(p.goals):
+            target = goal if graph.is_free(goal[None])[0] else graph.nearest_free(goal)
+            if not np.isfinite(graph.path_length(here, target)):
+                raise ValueError(
+                    f"pedestrian {i} goal {k} at ({goal[0]:.2f}, {goal[1]:.2f}) cannot be "
+                    f"reached from {where} by a pedestrian of radius {p.radius:g} m"
+                )
+            here, where = target, f"goal {k}"
+
+
 class World:
     """One episode's physical state. `step` advances it by dt."""
 
@@ -39,6 +60,7 @@ class World:
         rng: np.random.Generator,
         graph_for: Callable[[float], NavGraph],
     ):
+        check_pedestrian_routes(scene, graph_for)
         self.scene, self.cfg = scene, cfg
         self.time, self.steps = 0.0, 0
         # data collection keeps robots in the world after their events (contacts are never
