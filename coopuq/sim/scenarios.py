@@ -7,18 +7,21 @@ files form Hydra's `scenario` group, so the CLI and `coopuq.sim.parallel_env` ag
 from __future__ import annotations
 
 import dataclasses
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
-import yaml
 
 from coopuq.paths import config_dir
 from coopuq.rl.reward import RewardConfig
-from coopuq.sim.layouts import Layout, generate_layout, training_layout
+from coopuq.sim.checks import is_count, real_number
+from coopuq.sim.layouts import TRAINING_LAYOUTS, Layout, generate_layout, training_layout
 from coopuq.sim.navigation import NavGraph
 from coopuq.sim.robots import RobotConfig
 from coopuq.sim.scene import PedestrianSpec, Scene, validate_scene
+from coopuq.sim.yaml_file import read_yaml
 
 GENERATED = "generated"  # the layout name that asks for a fresh unseen layout per episode
 
@@ -45,6 +48,9 @@ class EnvConfig:
     robot: RobotConfig = field(default_factory=RobotConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)
 
+    def __post_init__(self) -> None:
+        _check_env_config(self)
+
     @classmethod
     def from_dict(cls, data: Mapping) -> EnvConfig:
         """Build from plain data; unknown keys raise ValueError naming them."""
@@ -54,44 +60,127 @@ class EnvConfig:
             raise ValueError(f"unknown environment option(s) {unknown}; valid: {sorted(names)}")
         kwargs = {}
         for key, value in data.items():
-            if key == "robot":
-                value = value if isinstance(value, RobotConfig) else RobotConfig(**dict(value))
-            elif key == "reward":
-                value = value if isinstance(value, RewardConfig) else RewardConfig(**dict(value))
+            if key in _NESTED:
+                value = _nested_config(key, value)
             elif isinstance(value, list):
                 value = tuple(value)
             kwargs[key] = value
-        return cls(**kwargs).validated()
+        return cls(**kwargs)
 
     def validated(self) -> EnvConfig:
-        for name in (
-            "num_pedestrians",
-            "pedestrian_radius",
-            "pedestrian_speed",
-            "goal_interval",
-            "robot_goal_distance",
-        ):
-            lo, hi = getattr(self, name)
-            if lo > hi or lo < 0:
-                raise ValueError(
-                    f"{name} must be a range [low, high] with 0 <= low <= high, got {[lo, hi]}"
-                )
-        if self.num_robots < 1 or self.num_beams < 1 or self.max_steps < 1:
-            raise ValueError("num_robots, num_beams and max_steps must be positive")
-        if not self.layouts:
-            raise ValueError("layouts must name at least one layout")
+        """The config itself: construction already checked it (kept for callers)."""
         return self
+
+
+_NESTED = {"robot": RobotConfig, "reward": RewardConfig}
+_RANGES = (
+    "num_pedestrians",
+    "pedestrian_radius",
+    "pedestrian_speed",
+    "goal_interval",
+    "robot_goal_distance",
+)
+
+
+def _nested_config(key: str, value):
+    cls = _NESTED[key]
+    if isinstance(value, cls):
+        return value
+    if not isinstance(value, Mapping):
+        raise ValueError(f"{key} must be a mapping of {cls.__name__} fields, got {value!r}")
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(str(k) for k in set(value) - names)
+    if unknown:
+        raise ValueError(f"unknown {key} option(s) {unknown}; valid: {sorted(names)}")
+    return cls(**dict(value))
+
+
+def _is_range(value, counts: bool) -> bool:
+    """[low, high] of two finite numbers (integers if `counts`)."""
+    if not (isinstance(value, (tuple, list)) and len(value) == 2):
+        return False
+    for v in value:
+        x = real_number(v)
+        if x is None or not np.isfinite(x) or (counts and not is_count(v)):
+            return False
+    return True
+
+
+def _check_env_config(cfg: EnvConfig) -> None:
+    """Types, ranges and finiteness of every field; raises ValueError naming the field."""
+    if not isinstance(cfg.scenario, str):
+        raise ValueError(f"scenario must be a name (a string), got {cfg.scenario!r}")
+    if not isinstance(cfg.layouts, (tuple, list)) or not cfg.layouts:
+        raise ValueError(f"layouts must name at least one layout, got {cfg.layouts!r}")
+    valid_layouts = sorted({*TRAINING_LAYOUTS, GENERATED})
+    for name in cfg.layouts:
+        if not (isinstance(name, str) and name in valid_layouts):
+            raise ValueError(f"layouts: unknown layout {name!r}; valid: {valid_layouts}")
+    for name in _RANGES:
+        value = getattr(cfg, name)
+        if not _is_range(value, counts=name == "num_pedestrians"):
+            raise ValueError(f"{name} must be a range [low, high] of finite numbers, got {value!r}")
+        lo, hi = value
+        if lo > hi or lo < 0:
+            raise ValueError(
+                f"{name} must be a range [low, high] with 0 <= low <= high, got {[lo, hi]}"
+            )
+    for name in ("num_robots", "num_beams", "max_steps", "max_neighbors"):
+        value = getattr(cfg, name)
+        least = 0 if name == "max_neighbors" else 1
+        if not (is_count(value) and value >= least):
+            raise ValueError(f"{name} must be an integer >= {least}, got {value!r}")
+    for name in ("dt", "max_range", "goal_radius"):
+        value = real_number(getattr(cfg, name))
+        if value is None or not (np.isfinite(value) and value > 0):
+            raise ValueError(f"{name} must be a finite number > 0, got {getattr(cfg, name)!r}")
+    comm = real_number(cfg.comm_radius)  # inf: everyone hears everyone; 0: nobody
+    if comm is None or not comm >= 0:
+        raise ValueError(f"comm_radius must be a number >= 0, got {cfg.comm_radius!r}")
+    for key, cls in _NESTED.items():
+        if not isinstance(getattr(cfg, key), cls):
+            raise ValueError(f"{key} must be a {cls.__name__}, got {getattr(cfg, key)!r}")
+
+
+SCENARIO_NAME = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def scenario_names() -> list[str]:
+    """The scenarios in conf/scenario, by name."""
+    return sorted(p.stem for p in (config_dir() / "scenario").glob("*.yaml"))
+
+
+def scenario_path(name: str) -> Path:
+    """conf/scenario/<name>.yaml for a plain scenario name; anything else is a ValueError.
+
+    Names are letters, digits, `_` and `-`, so no name reaches a file outside conf/scenario.
+    """
+    plain = isinstance(name, str) and SCENARIO_NAME.fullmatch(name) is not None
+    path = config_dir() / "scenario" / f"{name}.yaml" if plain else None
+    if path is None or not path.is_file():
+        problem = (
+            f"unknown scenario {name!r}"
+            if plain
+            else f"a scenario is a plain name (letters, digits, _ and -), got {name!r}"
+        )
+        raise ValueError(f"{problem}; known scenarios: {scenario_names()}")
+    return path
 
 
 def load_scenario(name: str, **overrides) -> EnvConfig:
     """EnvConfig from `conf/scenario/<name>.yaml` with keyword overrides on top."""
-    path = config_dir() / "scenario" / f"{name}.yaml"
-    if not path.is_file():
-        known = sorted(p.stem for p in path.parent.glob("*.yaml"))
-        raise ValueError(f"unknown scenario {name!r}; known scenarios: {known}")
-    data = yaml.safe_load(path.read_text()) or {}
+    path = scenario_path(name)
+    data = read_yaml(path, "scenario file")
+    if data is None:
+        data = {}
+    if not isinstance(data, Mapping):
+        raise ValueError(f"{path}: a scenario file must be a mapping of environment options")
+    data = {**data, **overrides}
     data.setdefault("scenario", name)
-    return EnvConfig.from_dict({**data, **overrides})
+    try:
+        return EnvConfig.from_dict(data)
+    except ValueError as err:
+        raise ValueError(f"scenario {name!r}: {err}") from None
 
 
 def pick_layout(cfg: EnvConfig, rng: np.random.Generator) -> Layout:
@@ -157,8 +246,11 @@ def sample_scene(cfg: EnvConfig, rng: np.random.Generator, graphs=None) -> Scene
     radii = rng.uniform(*cfg.pedestrian_radius, n_peds)
     speeds = rng.uniform(*cfg.pedestrian_speed, n_peds)
     ped_graph = graph(cfg.pedestrian_radius[1])
-    # 1 m apart from each other and from the robots, so nobody collides at t = 0
-    ped_starts = _spread_points(ped_graph, rng, n_peds, 1.0, starts)
+    # 1 m apart from each other and from the robots, so nobody collides at t = 0 (further when
+    # the configured bodies are larger than that allows)
+    r_max = cfg.pedestrian_radius[1]
+    gap = max(1.0, 2 * r_max, r_max + cfg.robot.radius)
+    ped_starts = _spread_points(ped_graph, rng, n_peds, gap, starts)
     peds = tuple(
         PedestrianSpec(start=p, radius=float(r), speed=float(v))
         for p, r, v in zip(ped_starts, radii, speeds, strict=True)
