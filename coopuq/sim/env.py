@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import functools
 from collections import OrderedDict
+from collections.abc import Mapping
 
 import numpy as np
 from gymnasium import spaces
@@ -25,6 +26,7 @@ from pettingzoo import ParallelEnv
 
 from coopuq.geometry import relative_pose
 from coopuq.rl.reward import TIMEOUT, step_reward
+from coopuq.sim.checks import describe, is_count
 from coopuq.sim.navigation import NavGraph
 from coopuq.sim.robots import validate_actions
 from coopuq.sim.scenarios import EnvConfig, sample_scene
@@ -53,6 +55,13 @@ def cached_graph(obstacles, width: float, height: float, clearance: float) -> Na
     return graph
 
 
+def _check_seed(seed):
+    """None or a non-negative integer (numpy's own error is several lines long)."""
+    if seed is not None and not (is_count(seed) and seed >= 0):
+        raise ValueError(f"seed must be None or an integer >= 0, got {describe(seed)}")
+    return seed
+
+
 class CoopNavEnv(ParallelEnv):
     metadata = {
         "name": "coopuq_nav_v0",
@@ -68,7 +77,7 @@ class CoopNavEnv(ParallelEnv):
         self.possible_agents = robot_names(config.num_robots)
         self._agent_index = {a: i for i, a in enumerate(self.possible_agents)}
         self.agents: list[str] = []
-        self._seed = seed
+        self._seed = _check_seed(seed)
         self._rng = np.random.default_rng(seed)
         self.world: World | None = None
 
@@ -99,8 +108,10 @@ class CoopNavEnv(ParallelEnv):
 
     def reset(self, seed: int | None = None, options: dict | None = None):
         if seed is not None:
-            self._rng = np.random.default_rng(seed)
-        options = options or {}
+            self._rng = np.random.default_rng(_check_seed(seed))
+        options = {} if options is None else options
+        if not isinstance(options, Mapping):  # other keys are ignored, as PettingZoo expects
+            raise ValueError(f"reset options must be a dict or None, got {describe(options)}")
         if options.get("scene") is not None:
             scene = as_scene(options["scene"], robot_radius=self.config.robot.radius)
             if scene.num_robots != self.config.num_robots:
@@ -131,7 +142,7 @@ class CoopNavEnv(ParallelEnv):
             raise RuntimeError("the episode is over; call reset()")
         index = self._agent_index
         act = np.zeros((len(self.possible_agents), 2))
-        act[[index[a] for a in running]] = validate_actions(actions, running)
+        act[[index[a] for a in running]] = validate_actions(actions, running, self.possible_agents)
         before = self.world.distances_to_goal()
         events = self.world.step(act)
         after = self.world.distances_to_goal()
@@ -187,6 +198,10 @@ class CoopNavEnv(ParallelEnv):
             vel.astype(np.float32),
             goal.astype(np.float32),
         )
+        # read-only: an observation is a view, and writing into one must not reach the world
+        # (the scans are the world's own, read-only arrays)
+        for array in (pose32, vel32, goal32, neighbors, mask):
+            array.flags.writeable = False
         return [
             {
                 "scan": w.scans[i],

@@ -16,11 +16,13 @@ LiDAR mount would.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
 
 import numpy as np
 
 from coopuq.geometry import rotate_vectors, wrap_angle
+from coopuq.sim.checks import describe, real_number
 
 
 @dataclass(frozen=True)
@@ -33,12 +35,36 @@ class RobotConfig:
     max_yaw_rate: float = 2.0  # rad/s
     turn_min_speed: float = 0.05  # m/s; below this the heading is kept
 
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            zero_ok = f.name == "turn_min_speed"
+            number = real_number(value)
+            if (
+                number is None
+                or not np.isfinite(number)
+                or number < 0
+                or (number == 0 and not zero_ok)
+            ):
+                least = ">= 0" if zero_ok else "> 0"
+                raise ValueError(f"robot.{f.name} must be a finite number {least}, got {value!r}")
+
 
 def clip_speed(velocity: np.ndarray, max_speed: float) -> np.ndarray:
-    """Scale velocities (..., 2) whose norm exceeds `max_speed` back onto the limit."""
-    speed = np.hypot(velocity[..., 0], velocity[..., 1])
+    """Scale finite velocities (..., 2) whose norm exceeds `max_speed` back onto the limit.
+
+    The direction is kept even where the norm itself overflows (components near 1e308).
+    """
+    with np.errstate(over="ignore"):  # an overflowing norm is handled below
+        speed = np.hypot(velocity[..., 0], velocity[..., 1])
     scale = np.minimum(1.0, max_speed / np.maximum(speed, 1e-12))
-    return velocity * scale[..., None]
+    clipped = velocity * scale[..., None]
+    overflowed = np.isinf(speed)
+    if np.any(overflowed):
+        huge = velocity[overflowed]
+        unit = huge / np.max(np.abs(huge), axis=-1, keepdims=True)  # largest component ±1
+        clipped[overflowed] = unit * (max_speed / np.hypot(unit[:, 0], unit[:, 1]))[:, None]
+    return clipped
 
 
 def track_velocity(
@@ -65,22 +91,53 @@ def command_to_world(action: np.ndarray, heading: np.ndarray, max_speed: float) 
     return rotate_vectors(clip_speed(action, max_speed), heading)
 
 
-def validate_actions(actions: dict, agents: list[str]) -> np.ndarray:
+def action_array(value, agent: str) -> np.ndarray:
+    """One agent's action as a finite float64 (vx, vy); anything else is a ValueError.
+
+    Only real numbers are actions: complex values would lose their imaginary part, and bools,
+    text and objects are mistakes. NaN and inf are refused rather than read as "stop", so a
+    policy that diverges is noticed at once.
+    """
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError, OverflowError):  # ragged sequences, objects numpy rejects
+        raw = None
+    if raw is None or raw.dtype.kind not in "iuf":
+        kind = "unreadable" if raw is None else f"dtype {raw.dtype}"
+        raise ValueError(
+            f"action for agent {agent!r} must be real numbers (vx, vy), got {kind}: "
+            f"{describe(value)}"
+        )
+    if raw.shape != (2,):
+        raise ValueError(
+            f"action for agent {agent!r} must have shape (2,) (vx, vy in the robot frame), "
+            f"got shape {raw.shape}"
+        )
+    with np.errstate(over="ignore"):  # float128 beyond float64: inf, refused below
+        action = raw.astype(np.float64)
+    if not np.all(np.isfinite(action)):
+        raise ValueError(f"action for agent {agent!r} contains NaN or inf: {action.tolist()}")
+    return action
+
+
+def validate_actions(actions, agents: list[str], known: list[str] | None = None) -> np.ndarray:
     """Stack a {agent: (2,)} action dict in `agents` order, rejecting bad actions.
 
-    Raises ValueError naming the agent for a missing action, a wrong shape or a NaN/inf.
+    Raises ValueError naming the agent for a missing action, a wrong shape or dtype, a NaN/inf,
+    or an agent name outside `known` (default: `agents`). Actions for known agents that are not
+    in `agents` (done ones) are ignored.
     """
+    if not isinstance(actions, Mapping):
+        raise ValueError(
+            f"actions must be a dict {{agent: (vx, vy)}}, got {type(actions).__name__}"
+        )
+    known = agents if known is None else known
+    unknown = [a for a in actions if a not in known]
+    if unknown:
+        raise ValueError(f"actions for unknown agent(s) {describe(unknown)}; agents: {known}")
     out = np.zeros((len(agents), 2), dtype=np.float64)
     for i, agent in enumerate(agents):
         if agent not in actions:
             raise ValueError(f"missing action for agent {agent!r}")
-        a = np.asarray(actions[agent], dtype=np.float64)
-        if a.shape != (2,):
-            raise ValueError(
-                f"action for agent {agent!r} must have shape (2,) (vx, vy in the robot frame), "
-                f"got shape {a.shape}"
-            )
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"action for agent {agent!r} contains NaN or inf: {a.tolist()}")
-        out[i] = a
+        out[i] = action_array(actions[agent], agent)
     return out

@@ -249,11 +249,16 @@ class World:
         return np.concatenate([legs, robots])
 
     def scan(self) -> np.ndarray:
-        """(N, B) float32 ranges of every robot (its own disk contains the origin: unseen)."""
+        """(N, B) float32 ranges of every robot (its own disk contains the origin: unseen).
+
+        Read-only: observations hand out views of it.
+        """
         angles = self.robot_pose[:, 2:3] + self.beam_angles[None, :]
-        return raycast(
+        ranges = raycast(
             self.robot_pose[:, :2], angles, self.segments, self.circles(), self.cfg.max_range
         )
+        ranges.flags.writeable = False
+        return ranges
 
     def state(self, names: list[str]) -> dict:
         """The plain snapshot described in docs/world_state.md."""
