@@ -1,5 +1,6 @@
 """Scripted scenes: the YAML format and invalid scenes named by their problem."""
 
+import os
 import re
 from pathlib import Path
 
@@ -251,7 +252,8 @@ def test_a_scene_that_is_not_a_mapping_is_refused():
         (b"arena: \x00", "not valid YAML: unacceptable character"),
         (b"", "scene must be a mapping, got NoneType"),
         (b"- 1\n- 2\n", "scene must be a mapping, got list"),
-        (b"[" * 2000 + b"]" * 2000, "nested too deeply|not valid YAML|scene must be a mapping"),
+        (b"[" * 2000 + b"]" * 2000, "brackets nested more than 32 levels deep"),
+        (b"- " * 1000 + b"x", "nested too deeply to read"),
     ],
 )
 def test_unreadable_scene_files_give_one_line_naming_the_file(tmp_path, content, match):
@@ -264,9 +266,23 @@ def test_unreadable_scene_files_give_one_line_naming_the_file(tmp_path, content,
     assert re.search(match, message), message
 
 
-def test_a_directory_is_not_a_scene_file(tmp_path):
+def test_a_directory_or_a_fifo_is_not_a_scene_file(tmp_path):
     with pytest.raises(ValueError, match=f"{tmp_path}: not a scene file .not a regular file."):
         load_scene(tmp_path)
+    fifo = tmp_path / "scene.yaml"
+    os.mkfifo(fifo)  # reading it would block forever
+    with pytest.raises(ValueError, match="scene.yaml: not a scene file .not a regular file."):
+        load_scene(fifo)
+
+
+@pytest.mark.parametrize(
+    "name, shown",
+    [("a\x00b", "'a\\x00b': cannot read"), ("two\nlines", "'two\\nlines': cannot read")],
+)
+def test_odd_scene_paths_are_quoted_on_one_line(name, shown):
+    with pytest.raises(ValueError) as info:
+        load_scene(name)
+    assert str(info.value).startswith(shown) and "\n" not in str(info.value)
 
 
 def test_scene_files_cannot_construct_python_objects(tmp_path):
@@ -306,4 +322,22 @@ def test_unreachable_scripted_pedestrian_goal_is_refused_at_reset():
         env.reset(options={"scene": scene})
     scene["pedestrians"][0]["goals"] = [[5, 5]]
     with pytest.raises(ValueError, match="pedestrian 0 goal 0 .* from its start"):
+        env.reset(options={"scene": scene})
+
+
+@pytest.mark.parametrize("goals", [None, [[8.0, 9.685]]])
+def test_pedestrian_in_a_corridor_too_narrow_to_plan_in_is_refused_at_reset(goals):
+    # 0.63 m wide: the 0.62 m pedestrian fits, but its planner keeps 0.35 m from each side
+    # (the radius rounded up to 5 cm), so it could never pick a goal or a path
+    pedestrian = {"start": [3.0, 9.685], "radius": 0.31}
+    if goals:
+        pedestrian["goals"] = goals
+    scene = {
+        "arena": {"width": 10, "height": 10},
+        "obstacles": [[[0, 0], [10, 0], [10, 9.37], [0, 9.37]]],
+        "robots": [{"start": [1.0, 9.685, 0.0], "goal": [5.0, 9.685]}],
+        "pedestrians": [pedestrian],
+    }
+    env = parallel_env("test", num_robots=1)
+    with pytest.raises(ValueError, match=r"pedestrian 0 at \(3.00, 9.69\) has no room to walk"):
         env.reset(options={"scene": scene})

@@ -26,7 +26,7 @@ import numpy as np
 from coopuq.geometry import point_segment_distance
 from coopuq.sim.checks import describe, real_number
 from coopuq.sim.navigation import ensure_ccw, is_convex_polygon, points_in_convex_polygons
-from coopuq.sim.yaml_file import read_yaml
+from coopuq.sim.yaml_file import read_yaml, shown_path
 
 
 @dataclass(frozen=True)
@@ -223,7 +223,7 @@ def load_scene(path: str | Path, robot_radius: float = 0.2) -> Scene:
     try:
         return scene_from_dict(data, robot_radius=robot_radius)
     except ValueError as err:
-        raise ValueError(f"{path}: {err}") from None
+        raise ValueError(f"{shown_path(path)}: {err}") from None
 
 
 def _clearance(points: np.ndarray, scene: Scene) -> tuple[np.ndarray, np.ndarray]:

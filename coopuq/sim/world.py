@@ -29,16 +29,30 @@ HUMAN_MASS = 70.0
 ROBOT_MASS = 20.0
 
 
-def check_pedestrian_routes(scene: Scene, graph_for: Callable[[float], NavGraph]) -> None:
-    """Each scripted pedestrian must be able to walk its goals in order.
+def check_pedestrians_can_walk(scene: Scene, graph_for: Callable[[float], NavGraph]) -> None:
+    """Every pedestrian needs room to walk, and a scripted one a route through its goals.
 
-    Otherwise the episode would stop with an error in the middle, when the pedestrian turns
-    to the unreachable goal. Goals are projected into free space as the crowd does.
+    Otherwise the episode would stop with an error later: when a pedestrian draws a random goal
+    from a free space too small to sample (a corridor barely wider than the pedestrian: the
+    planner inflates obstacles by the radius rounded up to 5 cm), or turns to a goal it cannot
+    reach. Goals are projected into free space as the crowd does.
     """
+    probe = np.random.default_rng(0)  # not the episode's generator: checking changes no episode
+    roomy: set[int] = set()
     for i, p in enumerate(scene.pedestrians):
-        if p.goals is None or not len(p.goals):
-            continue
         graph = graph_for(float(p.radius))
+        if id(graph) not in roomy:
+            try:
+                graph.sample_free(probe, 1)
+            except RuntimeError:
+                raise ValueError(
+                    f"pedestrian {i} at ({p.start[0]:.2f}, {p.start[1]:.2f}) has no room to walk: "
+                    f"free space for its radius {p.radius:g} m (planned with {graph.clearance:g} m "
+                    "from obstacles and walls) is empty or too small"
+                ) from None
+            roomy.add(id(graph))
+        if p.goals is None:
+            continue
         here, where = p.start, "its start"
         for k, goal in enumerate(p.goals):
             target = goal if graph.is_free(goal[None])[0] else graph.nearest_free(goal)
@@ -60,7 +74,7 @@ class World:
         rng: np.random.Generator,
         graph_for: Callable[[float], NavGraph],
     ):
-        check_pedestrian_routes(scene, graph_for)
+        check_pedestrians_can_walk(scene, graph_for)
         self.scene, self.cfg = scene, cfg
         self.time, self.steps = 0.0, 0
         # data collection keeps robots in the world after their events (contacts are never
