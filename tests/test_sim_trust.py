@@ -8,7 +8,7 @@ import pytest
 
 from coopuq.paths import config_dir
 from coopuq.sim import EnvConfig, load_scenario, parallel_env
-from coopuq.sim.robots import RobotConfig, clip_speed
+from coopuq.sim.robots import RobotConfig, action_velocity, clip_speed
 from coopuq.sim.scenarios import scenario_names
 
 SCENARIOS = ["dense_crowd", "rushing", "test", "train", "unseen_layouts"]
@@ -144,9 +144,18 @@ def test_huge_actions_are_clipped_keeping_their_direction(huge, unit):
     np.testing.assert_allclose(moved["velocity"], reference["velocity"], rtol=0, atol=1e-12)
 
 
-def test_clip_speed_keeps_the_direction_where_the_norm_overflows():
-    v = clip_speed(np.array([[1.7e308, 1.7e308], [1e308, -1e-300], [3.0, 4.0], [0.1, 0.0]]), 1.0)
-    np.testing.assert_allclose(v, [[0.5**0.5, 0.5**0.5], [1.0, 0.0], [0.6, 0.8], [0.1, 0.0]])
+def test_huge_actions_are_scaled_into_range_before_the_speed_norm():
+    for huge in ([1.7e308, 1.7e308], [1e308, -1e-300], [-5e200, 2.5e200]):
+        vx, vy = action_velocity(np.array(huge), "robot_0")
+        assert np.isfinite(np.hypot(vx, vy)) and np.hypot(vx, vy) > 1e100
+        assert np.arctan2(vy, vx) == pytest.approx(np.arctan2(huge[1], huge[0]), abs=1e-15)
+        v = clip_speed(np.array([[vx, vy]]), 1.0)[0]
+        assert np.hypot(*v) == pytest.approx(1.0)
+    # ordinary actions pass through bit for bit
+    assert action_velocity(np.array([0.3, -2.5], np.float32), "a") == (
+        float(np.float32(0.3)),
+        -2.5,
+    )
 
 
 @pytest.mark.parametrize(

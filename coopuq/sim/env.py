@@ -142,7 +142,7 @@ class CoopNavEnv(ParallelEnv):
             raise RuntimeError("the episode is over; call reset()")
         index = self._agent_index
         act = np.zeros((len(self.possible_agents), 2))
-        act[[index[a] for a in running]] = validate_actions(actions, running, self.possible_agents)
+        act[[index[a] for a in running]] = validate_actions(actions, running, index)
         before = self.world.distances_to_goal()
         events = self.world.step(act)
         after = self.world.distances_to_goal()

@@ -3,7 +3,7 @@
 An action is the desired 2-D velocity in the robot frame (x forward, y left), in m/s.
 Each step the simulator:
 
-1. clips the desired speed to `max_speed` (the direction is kept; documented clipping);
+1. clips the desired speed to `max_speed` (the direction is kept, however large the action);
 2. rotates it into the world frame with the current heading;
 3. moves the actual velocity towards it by at most `max_accel · dt` (the low-level controller);
 4. turns the heading towards the direction of travel by at most `max_yaw_rate · dt`, and only
@@ -16,6 +16,7 @@ LiDAR mount would.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 
@@ -51,20 +52,13 @@ class RobotConfig:
 
 
 def clip_speed(velocity: np.ndarray, max_speed: float) -> np.ndarray:
-    """Scale finite velocities (..., 2) whose norm exceeds `max_speed` back onto the limit.
+    """Scale velocities (..., 2) whose norm exceeds `max_speed` back onto the limit.
 
-    The direction is kept even where the norm itself overflows (components near 1e308).
+    The norm must be finite: `action_velocity` brings huge actions into range first.
     """
-    with np.errstate(over="ignore"):  # an overflowing norm is handled below
-        speed = np.hypot(velocity[..., 0], velocity[..., 1])
+    speed = np.hypot(velocity[..., 0], velocity[..., 1])
     scale = np.minimum(1.0, max_speed / np.maximum(speed, 1e-12))
-    clipped = velocity * scale[..., None]
-    overflowed = np.isinf(speed)
-    if np.any(overflowed):
-        huge = velocity[overflowed]
-        unit = huge / np.max(np.abs(huge), axis=-1, keepdims=True)  # largest component ±1
-        clipped[overflowed] = unit * (max_speed / np.hypot(unit[:, 0], unit[:, 1]))[:, None]
-    return clipped
+    return velocity * scale[..., None]
 
 
 def track_velocity(
@@ -91,8 +85,13 @@ def command_to_world(action: np.ndarray, heading: np.ndarray, max_speed: float) 
     return rotate_vectors(clip_speed(action, max_speed), heading)
 
 
-def action_array(value, agent: str) -> np.ndarray:
-    """One agent's action as a finite float64 (vx, vy); anything else is a ValueError.
+# Beyond this a component could overflow the speed norm (float64 ends at 1.8e308). An action so
+# large is clipped to max_speed anyway, so it is scaled down to this size, its direction kept.
+LARGEST_ACTION = 1e150
+
+
+def action_velocity(value, agent: str) -> tuple[float, float]:
+    """One agent's action as finite floats (vx, vy); anything else is a ValueError.
 
     Only real numbers are actions: complex values would lose their imaginary part, and bools,
     text and objects are mistakes. NaN and inf are refused rather than read as "stop", so a
@@ -113,19 +112,24 @@ def action_array(value, agent: str) -> np.ndarray:
             f"action for agent {agent!r} must have shape (2,) (vx, vy in the robot frame), "
             f"got shape {raw.shape}"
         )
-    with np.errstate(over="ignore"):  # float128 beyond float64: inf, refused below
-        action = raw.astype(np.float64)
-    if not np.all(np.isfinite(action)):
-        raise ValueError(f"action for agent {agent!r} contains NaN or inf: {action.tolist()}")
-    return action
+    if raw.dtype.itemsize > 8:  # long double: beyond float64's range it becomes inf, refused
+        with np.errstate(over="ignore"):
+            raw = raw.astype(np.float64)
+    vx, vy = (float(v) for v in raw.tolist())
+    if not (math.isfinite(vx) and math.isfinite(vy)):
+        raise ValueError(f"action for agent {agent!r} contains NaN or inf: {[vx, vy]}")
+    largest = max(abs(vx), abs(vy))
+    if largest > LARGEST_ACTION:
+        vx, vy = vx / largest * LARGEST_ACTION, vy / largest * LARGEST_ACTION
+    return vx, vy
 
 
-def validate_actions(actions, agents: list[str], known: list[str] | None = None) -> np.ndarray:
+def validate_actions(actions, agents: list[str], known=None) -> np.ndarray:
     """Stack a {agent: (2,)} action dict in `agents` order, rejecting bad actions.
 
     Raises ValueError naming the agent for a missing action, a wrong shape or dtype, a NaN/inf,
-    or an agent name outside `known` (default: `agents`). Actions for known agents that are not
-    in `agents` (done ones) are ignored.
+    or an agent outside `known` (names, as a list or dict; default `agents`). Actions of known
+    agents that are not in `agents` (done ones) are ignored.
     """
     if not isinstance(actions, Mapping):
         raise ValueError(
@@ -134,10 +138,10 @@ def validate_actions(actions, agents: list[str], known: list[str] | None = None)
     known = agents if known is None else known
     unknown = [a for a in actions if a not in known]
     if unknown:
-        raise ValueError(f"actions for unknown agent(s) {describe(unknown)}; agents: {known}")
+        raise ValueError(f"actions for unknown agent(s) {describe(unknown)}; agents: {list(known)}")
     out = np.zeros((len(agents), 2), dtype=np.float64)
     for i, agent in enumerate(agents):
         if agent not in actions:
             raise ValueError(f"missing action for agent {agent!r}")
-        out[i] = action_array(actions[agent], agent)
+        out[i] = action_velocity(actions[agent], agent)
     return out
