@@ -8,10 +8,13 @@ Observation of each robot (a gymnasium `Dict`):
   neighbors (K, 3)      poses (x, y, Δθ) of up to K other robots within `comm_radius`, in the
                         robot frame, nearest first, zero-padded
   neighbor_mask (K,)    1 for a real neighbour, 0 for padding
-Action: desired velocity (vx, vy) in the robot frame, m/s; speeds above the limit are clipped to it
-(the direction is kept). `infos[agent]["event"]` is goal, collision_obstacle, collision_human,
-collision_robot, timeout, or None while running. A robot is done at its goal (< 0.5 m) or at a
-collision and then leaves the world; every robot still running is truncated at `max_steps` (40 s).
+Observations are read-only views (the scans are the world's own). Action: desired velocity
+(vx, vy) in the robot frame, m/s, two real numbers; speeds above the limit are clipped to it (the
+direction is kept, however large). NaN, inf, complex, bool, text and wrong shapes are refused with
+a ValueError naming the agent, before anything moves. `infos[agent]["event"]` is goal,
+collision_obstacle, collision_human, collision_robot, timeout, or None while running. A robot is
+done at its goal (< 0.5 m) or at a collision and then leaves the world; every robot still running
+is truncated at `max_steps` (40 s).
 """
 
 from __future__ import annotations
