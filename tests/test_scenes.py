@@ -341,3 +341,24 @@ def test_pedestrian_in_a_corridor_too_narrow_to_plan_in_is_refused_at_reset(goal
     env = parallel_env("test", num_robots=1)
     with pytest.raises(ValueError, match=r"pedestrian 0 at \(3.00, 9.69\) has no room to walk"):
         env.reset(options={"scene": scene})
+
+
+def test_a_large_crowd_is_checked_for_overlaps_without_an_n_by_n_matrix():
+    import tracemalloc
+
+    grid = np.stack(np.meshgrid(np.arange(70), np.arange(70)), -1).reshape(-1, 2) * 2.0 + 1.0
+    peds = [{"start": p.tolist(), "radius": 0.3} for p in grid]  # 4,900 pedestrians, 2 m apart
+    scene = {
+        "arena": {"width": 150, "height": 150},
+        "robots": [{"start": [145.0, 145.0, 0.0], "goal": [148.0, 148.0]}],
+        "pedestrians": peds,
+    }
+    tracemalloc.start()
+    try:
+        assert len(scene_from_dict(scene).pedestrians) == 4900
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 50e6  # one 4,901² float64 matrix alone is 190 MB
+    peds[4899]["start"] = [137.5, 139.0]  # now 0.5 m from pedestrian 4898 at (137, 139)
+    assert "pedestrian 4899 start overlaps pedestrian 4898 start" in refused(scene)

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from coopuq.geometry import point_segment_distance
 from coopuq.sim.checks import describe, real_number
@@ -296,14 +297,19 @@ def _check_start_overlaps(scene: Scene) -> None:
     radii = np.concatenate(
         [np.full(n, scene.robot_radius), [float(p.radius) for p in scene.pedestrians]]
     )
-    distance = np.hypot(*(centres[:, None] - centres[None]).transpose(2, 0, 1))
-    reach = radii[:, None] + radii[None, :]
-    overlaps = np.argwhere(np.triu(distance < reach, 1))
-    if len(overlaps):
-        i, j = overlaps[0]
+    # candidates within the largest possible reach, so a big crowd needs no N x N matrix
+    pairs = cKDTree(centres).query_pairs(2 * radii.max(), output_type="ndarray")
+    if not len(pairs):
+        return
+    i, j = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))].T  # first pair in index order
+    distance = np.hypot(*(centres[i] - centres[j]).T)
+    overlapping = np.flatnonzero(distance < radii[i] + radii[j])
+    if len(overlapping):
+        k = overlapping[0]
+        a, b = i[k], j[k]
         raise ValueError(
-            f"{labels[j]} overlaps {labels[i]}: centres {distance[i, j]:.2f} m apart, "
-            f"radii {radii[j]:g} + {radii[i]:g} m"
+            f"{labels[b]} overlaps {labels[a]}: centres {distance[k]:.2f} m apart, "
+            f"radii {radii[b]:g} + {radii[a]:g} m"
         )
 
 
