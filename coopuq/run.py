@@ -6,6 +6,7 @@ A bad value is one line on stderr and exit status 2; Ctrl-C is one line and stat
 from __future__ import annotations
 
 import dataclasses
+import re
 import sys
 from pathlib import Path
 
@@ -92,9 +93,25 @@ def _interrupted() -> None:
     sys.exit(130)
 
 
+GROUP_CHOICE = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def check_group_choices(choices: dict) -> None:
+    """Config group choices are plain names: `scenario=../../x` would load a YAML file from
+    anywhere, since Hydra resolves a choice as a path under the config directory."""
+    for group, choice in choices.items():
+        if choice is not None and not GROUP_CHOICE.fullmatch(str(choice)):
+            known = sorted(p.stem for p in (config_dir() / group).glob("*.yaml"))
+            hint = f"; choose one of {known}" if known else ""
+            raise ValueError(f"{group}={choice!r} is not a config name{hint}")
+
+
 @hydra.main(config_path=str(config_dir()), config_name="config", version_base="1.3")
 def _hydra_main(cfg: DictConfig) -> dict | None:
+    from hydra.core.hydra_config import HydraConfig
+
     try:
+        check_group_choices(dict(HydraConfig.get().runtime.choices))
         return run_job(cfg)
     except (ValueError, OSError) as err:  # FileNotFoundError, PermissionError, ... name paths
         print(f"coopuq: error: {err}", file=sys.stderr)

@@ -77,6 +77,18 @@ def test_bad_job_values_are_refused_before_anything_runs(
     assert_refused(code, err, needle, tmp_path)
 
 
+def test_a_config_group_choice_cannot_name_a_file_outside_the_configs(
+    monkeypatch, capsys, tmp_path
+):
+    """Hydra resolves `scenario=../../x` as a path: any YAML on the disk would be loaded."""
+    outside = tmp_path / "evil.yaml"
+    outside.write_text("scenario: evil\nnum_robots: 1\n")
+    rel = Path("..") / ".." / ".." / ".." / ".." / ".." / ".." / ".." / str(outside)[1:-5]
+    code, err = main(monkeypatch, capsys, tmp_path, "job=episodes", f"scenario={rel}")
+    assert_refused(code, err, "is not a config name; choose one of", tmp_path)
+    assert "'test'" in err
+
+
 def test_a_bad_logger_is_refused_even_when_the_checkpoint_is_cached(monkeypatch, capsys, tmp_path):
     """The logger only matters when training runs; it is still checked when nothing trains."""
     prepared = []
