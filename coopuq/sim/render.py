@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import importlib.util
 import os
-import uuid
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, replace
 from functools import lru_cache
@@ -20,6 +19,8 @@ from typing import Any
 
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
+
+from coopuq.io import atomic_write
 
 Color = tuple[int, int, int]
 
@@ -449,22 +450,12 @@ def render_frame(
     return np.array(_render_image(state, size_px, show_lidar, title))
 
 
-def _temporary_sibling(path: Path) -> Path:
-    """A unique hidden name next to ``path`` with the same suffix (writers infer the format)."""
-    return path.with_name(f".{path.stem}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp{path.suffix}")
-
-
 def _write_atomically(path: Any, write: Callable[[Path], None]) -> Path:
-    """Run ``write(tmp)`` on a temporary sibling, then rename it to ``path``; clean up on error."""
+    """Run ``write(tmp)`` on a marked temporary sibling, renamed to ``path`` when it succeeds."""
     final = Path(path)
     final.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _temporary_sibling(final)
-    try:
+    with atomic_write(final, owner="render") as tmp:
         write(tmp)
-        os.replace(tmp, final)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
     return final
 
 
