@@ -6,6 +6,7 @@
 - Temporary names carry a marker, `.<name>.coopuq-tmp-<owner>-<pid>-<random><suffix>`: a tool
   that cleans up after a crash removes only temporaries with its own `owner` marker, never a
   file it did not create (`stale_temporaries`).
+- `orphaned_temporaries(path, owner)`: those of `path` whose writing process is dead.
 - `file_sha256(path)`: the checksum every cached artifact and shard is reused against.
 - `DirectoryLock(dir)`: an exclusive, non-blocking lock on a directory (flock on a lock file
   inside it that records the holder's process id); a second holder fails at once with a
@@ -55,6 +56,31 @@ def stale_temporaries(directory: Path, owner: str) -> list[Path]:
     if not directory.is_dir():
         return []
     return sorted(p for p in directory.glob(f".*{TMP_TAG}*") if temporary_owner(p) == owner)
+
+
+def process_alive(pid: int) -> bool:
+    """Whether a process with this id exists (owned by anyone)."""
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # exists, owned by someone else
+        return True
+    return True
+
+
+def orphaned_temporaries(path: Path, owner: str) -> list[Path]:
+    """Temporaries of `path` with `owner`'s marker whose writing process is gone (killed
+    mid-write); a writer still running beside them keeps its own."""
+    path = Path(path)
+    orphans = []
+    for tmp in stale_temporaries(path.parent, owner):
+        m = _TMP_RE.match(tmp.name)
+        if m and m.group("name") == path.name and not process_alive(int(m.group("pid"))):
+            orphans.append(tmp)
+    return orphans
 
 
 def _fsync_dir(directory: Path) -> None:

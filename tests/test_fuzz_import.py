@@ -14,7 +14,6 @@ import dataclasses
 import functools
 import io
 import math
-import signal
 import tempfile
 import warnings
 from pathlib import Path
@@ -28,6 +27,7 @@ from coopuq.data.cli import main
 from coopuq.data.inspect import verify
 from tests.conftest import REAL_FIXTURES
 from tests.recording_factory import PERIOD, T0, recording, write
+from tests.time_limit import time_limit
 
 SECONDS_PER_IMPORT = 60  # a hang guard, far above any import here
 FUZZ = settings(
@@ -37,22 +37,8 @@ FUZZ = settings(
 )
 
 
-class Hang(BaseException):
-    """An import ran past SECONDS_PER_IMPORT (not an Exception: nothing may swallow it)."""
-
-
-@contextlib.contextmanager
 def _time_bound(seconds: float):
-    def hang(signum, frame):
-        raise Hang(f"import still running after {seconds} s")
-
-    previous = signal.signal(signal.SIGALRM, hang)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
-    try:
-        yield
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, previous)
+    return time_limit(seconds, "import")
 
 
 def assert_clean_import(recording_path: Path, *args: str) -> int:

@@ -6,11 +6,9 @@ or a hang; after a successful step the world's state is finite. Bounded for the 
 (derandomized, so CI sees the same examples).
 """
 
-import contextlib
 import copy
 import functools
 import math
-import signal
 
 import numpy as np
 from hypothesis import HealthCheck, given, settings
@@ -18,6 +16,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from coopuq.sim import load_scene, parallel_env
+from tests.time_limit import time_limit
 
 FUZZ = settings(
     deadline=None,
@@ -121,20 +120,9 @@ SCENES = st.one_of(
 )
 
 
-@contextlib.contextmanager
 def within(seconds: float):
     """Fail an example that runs longer than `seconds` (a hang) instead of stalling the suite."""
-
-    def expire(signum, frame):
-        raise TimeoutError(f"no result after {seconds} s")
-
-    previous = signal.signal(signal.SIGALRM, expire)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
-    try:
-        yield
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, previous)
+    return time_limit(seconds, "the example")
 
 
 def assert_one_line(err: ValueError) -> None:

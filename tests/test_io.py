@@ -14,6 +14,7 @@ from coopuq.io import (
     LockedError,
     atomic_write,
     file_sha256,
+    orphaned_temporaries,
     stale_temporaries,
     temporary_owner,
     temporary_sibling,
@@ -94,3 +95,18 @@ def test_lock_is_released_when_the_holder_is_killed(tmp_path):
     proc.join(10)
     with DirectoryLock(tmp_path):
         pass
+
+
+def test_orphaned_temporaries_are_those_of_dead_writers_of_that_file(tmp_path):
+    ctx = multiprocessing.get_context("spawn")
+    dead = ctx.Process(target=os.getpid)
+    dead.start()
+    dead.join()
+    target = tmp_path / "episode.mcap"
+    mine = temporary_sibling(target, owner="export")  # this process: alive
+    orphan = tmp_path / f".episode.mcap.coopuq-tmp-export-{dead.pid}-0abc.mcap"
+    other_file = tmp_path / f".other.mcap.coopuq-tmp-export-{dead.pid}-0abc.mcap"
+    other_owner = tmp_path / f".episode.mcap.coopuq-tmp-import-{dead.pid}-0abc.mcap"
+    for p in (mine, orphan, other_file, other_owner):
+        p.write_bytes(b"x")
+    assert orphaned_temporaries(target, "export") == [orphan]

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -45,7 +44,7 @@ from mcap_protobuf.writer import Writer
 
 from coopuq.data.mcap_scene import WORLD_FRAME, SceneStream, offset_pose
 from coopuq.data.schema import SCHEMA_VERSION, BeamLayout, EpisodeData
-from coopuq.io import TMP_TAG, atomic_write, stale_temporaries
+from coopuq.io import atomic_write, orphaned_temporaries
 
 GroundTruth = Callable[[int, int], np.ndarray]
 
@@ -82,26 +81,10 @@ def export_episode_mcap(
     return path
 
 
-def _pid_alive(pid: int) -> bool:
-    if pid == os.getpid():
-        return True
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except OSError:  # exists, owned by someone else
-        return True
-    return True
-
-
 def _remove_dead_exports(path: Path) -> None:
-    """Remove temporaries of exports to `path` whose process is gone (killed mid-write);
-    another export still writing beside it keeps its own."""
-    prefix = f".{path.name}{TMP_TAG}{OWNER}-"
-    for tmp in stale_temporaries(path.parent, OWNER):
-        pid = re.match(r"\d+", tmp.name[len(prefix) :]) if tmp.name.startswith(prefix) else None
-        if pid and not _pid_alive(int(pid.group())):
-            tmp.unlink(missing_ok=True)
+    """Remove temporaries of exports to `path` whose process is gone (killed mid-write)."""
+    for tmp in orphaned_temporaries(path, OWNER):
+        tmp.unlink(missing_ok=True)
 
 
 # ---------------------------------------------------------------------------------------------

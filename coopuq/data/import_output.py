@@ -13,7 +13,6 @@ from __future__ import annotations
 import contextlib
 import errno
 import os
-import re
 import shutil
 from pathlib import Path
 
@@ -21,13 +20,12 @@ from coopuq import __version__
 from coopuq.data.build import INDEX, shard_entry
 from coopuq.data.schema import LABELS_SCANS, SCHEMA_VERSION, BeamLayout, EpisodeData
 from coopuq.data.shards import config_hash, write_shard
-from coopuq.io import TMP_TAG, atomic_write, stale_temporaries, write_json_atomic
+from coopuq.io import atomic_write, orphaned_temporaries, write_json_atomic
 
 __all__ = ["OWNER", "DatasetImportError", "check_output", "stale_imports", "write_dataset"]
 
 OWNER = "import"
 # The pid in a temporary's name (coopuq.io has no public accessor for it).
-_PID = re.compile(re.escape(TMP_TAG) + OWNER + r"-(\d+)-")
 
 
 class DatasetImportError(ValueError):
@@ -66,25 +64,9 @@ def check_output(out: Path) -> Path:
     return out
 
 
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except OSError:  # exists, owned by someone else
-        return True
-    return True
-
-
 def stale_imports(out: Path) -> list[Path]:
     """Temporaries of imports to `out` whose process is gone (left by a kill)."""
-    prefix = f".{out.name}{TMP_TAG}{OWNER}-"
-    stale = []
-    for tmp in stale_temporaries(out.parent, OWNER):
-        m = _PID.search(tmp.name)
-        if tmp.name.startswith(prefix) and m and not _alive(int(m.group(1))):
-            stale.append(tmp)
-    return stale
+    return orphaned_temporaries(out, OWNER)
 
 
 def _remove(path: Path) -> None:
