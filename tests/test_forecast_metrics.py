@@ -123,7 +123,16 @@ def test_forecast_metrics_per_step_and_meter():
     pred[1, 2] = 0.0
     target[1, 2] = 0.0  # one empty-union map, excluded from the IoU of step 3 only
     out = forecast_metrics(pred, target)
-    assert set(out) == {"ssim", "wmse", "iou"} and all(len(v) == 3 for v in out.values())
+    assert set(out) == {
+        "ssim",
+        "wmse",
+        "iou",
+        "ssim_global",
+        "ssim_authors",
+        "wmse_authors",
+        "iou_authors",
+    }
+    assert all(len(v) == 3 for v in out.values())
     for k in range(3):
         assert out["ssim"][k] == pytest.approx(ssim(pred[:, k], target[:, k]).item(), abs=1e-6)
         assert out["wmse"][k] == pytest.approx(wmse(pred[:, k], target[:, k]).item(), abs=1e-6)

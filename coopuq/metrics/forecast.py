@@ -1,8 +1,17 @@
-"""Forecast metrics (§V-B, Table I): SSIM, WMSE, IoU.
+"""Forecast metrics (§V-B, Table I): SSIM, WMSE and IoU, ours and the authors' definitions.
 
-They take occupancy maps (..., H, W) in [0, 1] as torch tensors (numpy arrays are
-converted); `per_map_*` return one value per map (...), `ssim` / `wmse` / `iou` the mean over all
-maps as a 0-d tensor, `forecast_metrics` and `ForecastMeter` per horizon step for (B, h, H, W).
+All take occupancy maps (..., H, W) in [0, 1] as torch tensors (numpy arrays are converted):
+predicted probabilities and labels in {0, 1}. `per_map_*` return one value per map (...),
+`ssim` / `wmse` / `iou` / `global_ssim` / `iou_authors` the mean over all maps as a 0-d tensor.
+`coopuq.metrics.meter` aggregates them per horizon step for Table I.
+
+Ours: `ssim` is scikit-image's (local 7x7 windows), `wmse` is class-balanced per map, `iou`
+leaves maps with an empty union out. The authors' (SOGMP_plus/scripts/train.py of
+zehaowang983/cooperative-robot-navigation: `calculate_ssim`, `calculate_weights` with
+`WeightedMSELoss`, `calculate_iou`, called in `validate` on each validation batch of 10 maps of
+one horizon step): `global_ssim` (one window over the whole map), `wmse_median_frequency`
+(median-frequency class weights over the maps it is given) and `iou_authors` (strict threshold,
+an empty union scores 0). The `per_batch_*` forms pool a batch of maps as their code does.
 """
 
 from __future__ import annotations
@@ -118,75 +127,119 @@ def iou(pred: Tensor | np.ndarray, target: Tensor | np.ndarray) -> Tensor:
     return per_map_iou(pred, target).nanmean()
 
 
-def _check_forecast(pred: Tensor) -> None:
-    if pred.ndim != 4:
-        raise ValueError(f"forecasts must be (B, h, H, W), got {tuple(pred.shape)}")
+# The authors' calculate_ssim defaults: C1 = (0.01 · 1)^2, C2 = (0.03 · 1)^2.
+GLOBAL_SSIM_C1 = 1e-4
+GLOBAL_SSIM_C2 = 9e-4
+IOU_AUTHORS_EPS = 1e-6  # added to the union in the authors' calculate_iou
 
 
-def forecast_metrics(
+def _batched(pred: Tensor | np.ndarray, target: Tensor | np.ndarray) -> tuple[Tensor, Tensor]:
+    pred, target = _pair(pred, target)
+    if pred.ndim < 3:
+        raise ValueError(f"batches of maps must be (..., B, H, W), got {tuple(pred.shape)}")
+    if pred.shape[-3:].numel() < 2:
+        raise ValueError("a global SSIM window needs at least 2 cells (its variance is N - 1)")
+    return pred, target
+
+
+def per_batch_global_ssim(pred: Tensor | np.ndarray, target: Tensor | np.ndarray) -> Tensor:
+    """SSIM with one window over all N = B·H·W cells of each batch: the authors' calculate_ssim.
+
+    SSIM = (2 μx μy + C1)(2 σxy + C2) / ((μx² + μy² + C1)(σx² + σy² + C2)), C1 = 1e-4,
+    C2 = 9e-4, with μ the means over the N cells, σx², σy² the *sample* variances (torch.var:
+    divided by N − 1) and σxy the *population* covariance (mean of the products of deviations:
+    divided by N), as their code has it; so SSIM(x, x) = (2 σ²_pop + C2) / (2 σ²_sample + C2),
+    slightly below 1. No clamp, no thresholding: x = predicted probabilities (their mean over
+    VAE samples), y = the {0, 1} labels. Their `validate` calls it on a (B, 1, H, W) batch of
+    one horizon step (B = 10), so the window spans the whole batch.
+
+    pred, target: (..., B, H, W). Returns (...).
+    """
+    pred, target = _batched(pred, target)
+    out_dtype = torch.promote_types(pred.dtype, target.dtype)
+    x = pred.to(_accum_dtype(pred))
+    y = target.to(x.dtype)
+    cells = (-3, -2, -1)
+    mx, my = x.mean(dim=cells), y.mean(dim=cells)
+    vx = x.var(dim=cells, correction=1)
+    vy = y.var(dim=cells, correction=1)
+    cxy = ((x - mx[..., None, None, None]) * (y - my[..., None, None, None])).mean(dim=cells)
+    c1, c2 = GLOBAL_SSIM_C1, GLOBAL_SSIM_C2
+    s = ((2 * mx * my + c1) * (2 * cxy + c2)) / ((mx * mx + my * my + c1) * (vx + vy + c2))
+    return s.to(out_dtype)
+
+
+def per_map_global_ssim(pred: Tensor | np.ndarray, target: Tensor | np.ndarray) -> Tensor:
+    """`per_batch_global_ssim` of each map alone: one window over its H·W cells (the paper's SSIM
+    with the authors' formula, taken per map). pred, target: (..., H, W). Returns (...)."""
+    pred, target = _pair(pred, target)
+    return per_batch_global_ssim(pred.unsqueeze(-3), target.unsqueeze(-3))
+
+
+def global_ssim(pred: Tensor | np.ndarray, target: Tensor | np.ndarray) -> Tensor:
+    """Mean over all maps of `per_map_global_ssim`. pred, target: (..., H, W). Returns 0-d."""
+    return per_map_global_ssim(pred, target).mean()
+
+
+def per_batch_wmse_median_frequency(
     pred: Tensor | np.ndarray, target: Tensor | np.ndarray
-) -> dict[str, list[float]]:
-    """SSIM, WMSE and IoU per horizon step, as Table I reports them.
+) -> Tensor:
+    """MSE with median-frequency class weights over each batch: the authors' calculate_weights
+    and WeightedMSELoss.
 
-    pred, target: (B, h, H, W) forecasts and ground truth. Returns {"ssim", "wmse", "iou"},
-    each a list of h floats: the mean over the B maps of that step (IoU: over maps with a
-    non-empty union, NaN if none).
+    Over the N = B·H·W cells of a batch: f_occ = N_occ / N, f_free = N_free / N,
+    m = torch.median([f_occ, f_free]) (the *lower* of the two, i.e. min), weight m / f_c on
+    the cells of class c (0 if f_c = 0); WMSE = Σ w (p − y)² / Σ w. Their code counts Σ y as
+    N_occ and weights y == 1 as occupied; on {0, 1} labels that is y >= 0.5, used here.
+
+    Relation to `per_map_wmse`: the weights are m / f_c ∝ 1 / f_c, and any common factor
+    cancels, so with both classes present WMSE = ½ (MSE over occupied cells + MSE over free
+    cells), exactly our class-balanced form. With B = 1 (frequencies per map) the two agree on
+    every map with both classes. They differ (a) in what the frequencies are taken over: their
+    `validate` passes one horizon step of a batch of 10 maps, so the class means pool the
+    cells of 10 maps instead of averaging 10 per-map values; (b) with one class only: m = 0
+    makes every weight 0 and WMSE = 0 / 0 = NaN, where `per_map_wmse` falls back to plain MSE.
+
+    pred, target: (..., B, H, W). Returns (...), NaN for a batch with one class.
+    """
+    pred, target = _batched(pred, target)
+    out_dtype = torch.promote_types(pred.dtype, target.dtype)
+    p = pred.to(_accum_dtype(pred))
+    y = target.to(p.dtype)
+    cells = (-3, -2, -1)
+    occ = y >= OCCUPIED
+    n = y.shape[-3:].numel()
+    f_occ = occ.sum(dim=cells, keepdim=True).to(p.dtype) / n
+    f_free = 1 - f_occ
+    median = torch.minimum(f_occ, f_free)
+    w_occ = torch.where(f_occ > 0, median / f_occ.clamp(min=1 / n), 0.0)
+    w_free = torch.where(f_free > 0, median / f_free.clamp(min=1 / n), 0.0)
+    w = torch.where(occ, w_occ, w_free)
+    return ((w * (p - y) ** 2).sum(dim=cells) / w.sum(dim=cells)).to(out_dtype)
+
+
+def wmse_median_frequency(pred: Tensor | np.ndarray, target: Tensor | np.ndarray) -> Tensor:
+    """`per_batch_wmse_median_frequency` with all maps given pooled into one batch, as the
+    authors call it on a batch. pred, target: (..., H, W). Returns a 0-d tensor."""
+    pred, target = _pair(pred, target)
+    h, w = pred.shape[-2:]
+    return per_batch_wmse_median_frequency(pred.reshape(-1, h, w), target.reshape(-1, h, w))
+
+
+def per_map_iou_authors(pred: Tensor | np.ndarray, target: Tensor | np.ndarray) -> Tensor:
+    """IoU of each map as the authors' calculate_iou: |P ∩ G| / (|P ∪ G| + 1e-6) with the strict
+    thresholds P = pred > 0.5, G = target > 0.5; an empty union scores 0 (ours: NaN, left out;
+    ours also counts 0.5 as occupied). Their `validate` averages it over every map of a batch.
+
+    pred, target: (..., H, W). Returns (...).
     """
     pred, target = _pair(pred, target)
-    _check_forecast(pred)
-    with torch.no_grad():
-        return {
-            "ssim": per_map_ssim(pred, target).mean(dim=0).tolist(),
-            "wmse": per_map_wmse(pred, target).mean(dim=0).tolist(),
-            "iou": per_map_iou(pred, target).nanmean(dim=0).tolist(),
-        }
+    p, g = pred > OCCUPIED, target > OCCUPIED
+    inter = (p & g).sum(dim=(-2, -1)).to(torch.promote_types(pred.dtype, target.dtype))
+    union = (p | g).sum(dim=(-2, -1)).to(inter.dtype)
+    return inter / (union + IOU_AUTHORS_EPS)
 
 
-class ForecastMeter:
-    """Streaming `forecast_metrics` over many batches, keeping only per-step sums.
-
-    `update(pred, target)` takes (B, h, H, W) batches with the same h; `compute()` returns the
-    same dict as `forecast_metrics` over everything seen (IoU averaged over maps with a
-    non-empty union).
-    """
-
-    def __init__(self) -> None:
-        self.reset()
-
-    def reset(self) -> None:
-        self.count = 0
-        self._sums: dict[str, Tensor] = {}
-        self._iou_maps: Tensor | None = None
-
-    def update(self, pred: Tensor | np.ndarray, target: Tensor | np.ndarray) -> None:
-        pred, target = _pair(pred, target)
-        _check_forecast(pred)
-        if self._sums and self._sums["ssim"].shape[0] != pred.shape[1]:
-            raise ValueError(f"horizon {pred.shape[1]} != {self._sums['ssim'].shape[0]} seen")
-        with torch.no_grad():
-            j = per_map_iou(pred, target)
-            ok = ~torch.isnan(j)
-            batch = {
-                "ssim": per_map_ssim(pred, target).double().sum(dim=0),
-                "wmse": per_map_wmse(pred, target).double().sum(dim=0),
-                "iou": torch.where(ok, j, 0.0).double().sum(dim=0),
-            }
-            iou_maps = ok.sum(dim=0)
-        if not self._sums:
-            self._sums, self._iou_maps = batch, iou_maps
-        else:
-            self._sums = {k: v + batch[k] for k, v in self._sums.items()}
-            self._iou_maps = self._iou_maps + iou_maps
-        self.count += pred.shape[0]
-
-    def compute(self) -> dict[str, list[float]]:
-        if not self._sums:
-            raise ValueError("ForecastMeter.compute() before any update()")
-        iou_maps = self._iou_maps.double()
-        return {
-            "ssim": (self._sums["ssim"] / self.count).tolist(),
-            "wmse": (self._sums["wmse"] / self.count).tolist(),
-            "iou": torch.where(
-                iou_maps > 0, self._sums["iou"] / iou_maps.clamp(min=1), torch.nan
-            ).tolist(),
-        }
+def iou_authors(pred: Tensor | np.ndarray, target: Tensor | np.ndarray) -> Tensor:
+    """Mean over all maps of `per_map_iou_authors`. pred, target: (..., H, W). Returns 0-d."""
+    return per_map_iou_authors(pred, target).mean()
