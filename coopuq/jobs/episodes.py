@@ -90,9 +90,10 @@ def _describe(ep: EpisodeRecord, index: int) -> str:
 
 
 def _format_summary(stats: dict) -> str:
-    keys = ["SR", "CR_obs", "CR_npc", "CR_robot", "TR", "NT", "PL", "AA"]
-    head = " | ".join(f"{k:>8s}" for k in keys)
-    row = " | ".join(f"{stats[k]:8.3f}" for k in keys)
+    keys = ["SR", "CR_obs", "CR_npc", "CR_robot", "TR", "NT", "PL", "AA", "AA_authors"]
+    width = {k: max(8, len(k)) for k in keys}
+    head = " | ".join(f"{k:>{width[k]}s}" for k in keys)
+    row = " | ".join(f"{stats[k]:{width[k]}.3f}" for k in keys)
     return f"{stats['episodes']} episodes, {stats['robots']} robots\n{head}\n{row}"
 
 
