@@ -62,9 +62,10 @@ def _check_forecast(pred: Tensor) -> None:
 
 def _finite_sums(values: Tensor, weight: int = 1) -> tuple[Tensor, Tensor]:
     """(n, h) values -> per-step sum of the finite ones (times weight) and their count."""
+    values = values.cpu()  # float64 sums: MPS has no float64
     ok = torch.isfinite(values)
     total = torch.where(ok, values, 0.0).double().sum(dim=0) * weight
-    return total.cpu(), (ok.sum(dim=0) * weight).cpu()
+    return total, ok.sum(dim=0) * weight
 
 
 def _group_sums(pred: Tensor, target: Tensor) -> dict[str, tuple[Tensor, Tensor]]:
