@@ -8,7 +8,7 @@ horizon step):
   values;
 - `ssim_global`: the authors' global-window SSIM taken per map, mean over maps;
 - the authors' protocol (SOGMP_plus/scripts/train.py, `validate`): `ssim_authors` and
-  `wmse_authors` pool the maps of one horizon step in batches of `authors_batch` = 10
+  `wmse_authors` pool the maps of one horizon step in batches of `AUTHORS_BATCH` = 10
   consecutive windows (their BATCH_SIZE) and average the batch values; `iou_authors` is their
   per-map IoU (strict 0.5, empty union 0) averaged over maps. They drop a last incomplete batch
   (drop_last=True); we keep it, weighted by its number of maps, so each window counts once and
@@ -16,8 +16,9 @@ horizon step):
   `wmse_authors` is NaN for a batch whose labels hold one class (their 0 / 0); such batches
   are left out of the mean.
 
-Only the batches' grouping depends on the order of the windows, not on how they are split
-across `update` calls.
+The batches follow the order of the windows, not how they are split across `update` calls.
+Pooled values depend on which maps share a batch: the authors' test.py keeps the dataset's
+order, their validation in train.py shuffles it.
 """
 
 from __future__ import annotations
