@@ -19,7 +19,7 @@ from tqdm import tqdm
 from coopuq.comm import encode_features, encode_forecast, encode_scan
 from coopuq.data.windows import WindowConfig, WindowDataset
 from coopuq.lit import fields
-from coopuq.metrics import ForecastMeter
+from coopuq.metrics import KEYS, ForecastMeter
 from coopuq.models.cooperative import CooperativePredictor
 
 
@@ -98,7 +98,7 @@ def evaluate_metrics(
                     else [0.0] * len(per_seed[0][m])
                 ),
             }
-            for m in ("ssim", "wmse", "iou")
+            for m in KEYS  # ours and the authors' definitions (coopuq.metrics)
         }
     return results
 
