@@ -314,6 +314,20 @@ def _hall() -> Layout:
 
 TRAINING_LAYOUTS: dict[str, Layout] = {lay.name: lay for lay in (_office(), _corner(), _hall())}
 
+# The authors' Unity build spawns in 13 x 19, 15 x 17 and 13 x 15 m areas for training
+# (15 x 15 m in its test builds); `arena: authors` stretches our layouts to those sizes.
+AUTHORS_ARENAS: dict[str, tuple[float, float]] = {
+    "corner": (13.0, 19.0),
+    "hall": (15.0, 17.0),
+    "office": (13.0, 15.0),
+}
+
+
+def stretch_layout(layout: Layout, width: float, height: float) -> Layout:
+    """`layout` scaled along x and y to `width` x `height` (convexity is kept by the map)."""
+    scale = np.array([width / layout.width, height / layout.height])
+    return Layout(layout.name, width, height, tuple(p * scale for p in layout.obstacles))
+
 
 def training_layout(name: str) -> Layout:
     """One of the three fixed training layouts by name."""

@@ -19,6 +19,8 @@ from coopuq.sim.navigation import NavGraph
 from coopuq.sim.scene import PedestrianSpec
 
 WAYPOINT_TOLERANCE = 0.25  # m: a waypoint counts as reached within this distance
+ARRIVAL_RADIUS = 0.3  # m: under the "arrival" goal rule, a goal this close counts as reached
+GOAL_RULES = ("interval", "arrival")
 ARRIVAL_TIME = 0.5  # s: pedestrians slow down to arrive at their goal in about this time
 REPLAN_EVERY = 10  # steps between checks that the next waypoint is still in sight
 
@@ -94,9 +96,18 @@ class Crowd:
         dt: float,
         orca: OrcaConfig = OrcaConfig(),
         gait: GaitConfig = GaitConfig(),
+        goal_rule: str = "interval",
+        goal_range: float | None = None,
     ):
+        """`goal_rule`: "interval" draws a new goal every `goal_interval` seconds (the paper,
+        §V-A); "arrival" draws one when the goal is reached (the authors' Unity build).
+        `goal_range`: new goals lie within this distance (m) of the pedestrian (None: anywhere).
+        """
+        if goal_rule not in GOAL_RULES:
+            raise ValueError(f"pedestrian goal rule must be one of {GOAL_RULES}, got {goal_rule!r}")
         m = len(specs)
         self.dt, self.gait, self.rng, self.goal_interval = dt, gait, rng, goal_interval
+        self.goal_rule, self.goal_range = goal_rule, goal_range
         self.position = np.array([s.start for s in specs], dtype=np.float64).reshape(m, 2)
         self.velocity = np.zeros((m, 2))
         self.radius = np.array([s.radius for s in specs], dtype=np.float64)
@@ -160,9 +171,10 @@ class Crowd:
 
     def _new_random_goal(self, i: int, t: float) -> None:
         graph = self.graphs[i]
-        self.next_change[i] = t + self.rng.uniform(*self.goal_interval)
+        if self.goal_rule == "interval":
+            self.next_change[i] = t + self.rng.uniform(*self.goal_interval)
         for _ in range(50):  # a goal in a pocket cut off from the pedestrian is drawn again
-            goal = graph.sample_free(self.rng, 1)[0]
+            goal = self._draw_goal(graph, self.position[i])
             try:
                 path = graph.shortest_path(self.position[i], goal)
             except ValueError:
@@ -172,10 +184,23 @@ class Crowd:
             self.goal_changes[i].append(t)
             return
 
+    def _draw_goal(self, graph: NavGraph, position: np.ndarray) -> np.ndarray:
+        """A free point, within `goal_range` of `position` when a range is set."""
+        if self.goal_range is None:
+            return graph.sample_free(self.rng, 1)[0]
+        candidates = graph.sample_free(self.rng, 32)
+        near = np.hypot(*(candidates - position).T) <= self.goal_range
+        return candidates[int(np.argmax(near))]  # the first near one (or any if none is)
+
     def _update_intentions(self, t: float) -> None:
         """Goal changes that are due, waypoint progress, and replanning when a path is blocked."""
         for i in np.flatnonzero(t >= self.next_change):
             self._new_random_goal(i, t)
+        if self.goal_rule == "arrival":
+            arrived = np.hypot(*(self.goal - self.position).T) < ARRIVAL_RADIUS
+            for i in np.flatnonzero(arrived):
+                if self.scripted[i] is None:
+                    self._new_random_goal(i, t)
         final = np.array([len(p) <= 1 for p in self.paths], dtype=bool)
         dist = np.hypot(*(self.target - self.position).T)
         for i in np.flatnonzero(~final & (dist < WAYPOINT_TOLERANCE)):

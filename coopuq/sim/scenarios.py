@@ -15,7 +15,14 @@ import yaml
 
 from coopuq.paths import config_dir
 from coopuq.rl.reward import RewardConfig
-from coopuq.sim.layouts import Layout, generate_layout, training_layout
+from coopuq.sim.layouts import (
+    AUTHORS_ARENAS,
+    Layout,
+    LayoutGeneratorConfig,
+    generate_layout,
+    stretch_layout,
+    training_layout,
+)
 from coopuq.sim.navigation import NavGraph
 from coopuq.sim.robots import RobotConfig
 from coopuq.sim.scene import PedestrianSpec, Scene, validate_scene
@@ -34,7 +41,15 @@ class EnvConfig:
     pedestrian_radius: tuple[float, float] = (0.3, 0.4)
     pedestrian_speed: tuple[float, float] = (0.8, 1.5)  # per-pedestrian maximum speed
     goal_interval: tuple[float, float] = (3.0, 5.0)  # seconds between pedestrian goal changes
+    pedestrian_goal_rule: str = "interval"  # "interval" (paper) or "arrival" (authors' build)
+    pedestrian_goal_range: float | None = None  # m; new goals within this distance (None: any)
+    pedestrian_collision: str = "body"  # robots hit the body disk, or only the two "legs"
+    arena: str = "paper"  # training layouts at the paper's sizes, or "authors" build sizes
+    generated_size: tuple[float, float] = (10.0, 15.0)  # m, side range of generated arenas
     robot_goal_distance: tuple[float, float] = (4.0, 14.0)
+    robot_spacing: float = 1.0  # m between robot starts
+    robot_routes: str = "random"  # goals anywhere, or "crossing": opposite the arena centre
+    robot_goal_jitter: float = 2.0  # m; "crossing" goals lie this close to the mirrored start
     dt: float = 0.1
     max_steps: int = 400  # 40 s
     num_beams: int = 720
@@ -70,6 +85,7 @@ class EnvConfig:
             "pedestrian_speed",
             "goal_interval",
             "robot_goal_distance",
+            "generated_size",
         ):
             lo, hi = getattr(self, name)
             if lo > hi or lo < 0:
@@ -80,6 +96,21 @@ class EnvConfig:
             raise ValueError("num_robots, num_beams and max_steps must be positive")
         if not self.layouts:
             raise ValueError("layouts must name at least one layout")
+        choices = {
+            "pedestrian_goal_rule": ("interval", "arrival"),
+            "pedestrian_collision": ("body", "legs"),
+            "arena": ("paper", "authors"),
+            "robot_routes": ("random", "crossing"),
+        }
+        for name, allowed in choices.items():
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"{name} must be one of {list(allowed)}, got {getattr(self, name)!r}")
+        if self.pedestrian_goal_range is not None and not self.pedestrian_goal_range > 0:
+            raise ValueError(
+                f"pedestrian_goal_range must be positive or null, got {self.pedestrian_goal_range}"
+            )
+        if not self.robot_spacing >= 0:
+            raise ValueError(f"robot_spacing must be >= 0, got {self.robot_spacing}")
         return self
 
 
@@ -97,20 +128,32 @@ def load_scenario(name: str, **overrides) -> EnvConfig:
 def pick_layout(cfg: EnvConfig, rng: np.random.Generator) -> Layout:
     name = cfg.layouts[int(rng.integers(len(cfg.layouts)))]
     if name == GENERATED:
-        return generate_layout(rng)
-    return training_layout(name)
+        return generate_layout(rng, config=LayoutGeneratorConfig(size_range=cfg.generated_size))
+    layout = training_layout(name)
+    if cfg.arena == "authors":
+        return stretch_layout(layout, *AUTHORS_ARENAS[name])
+    return layout
 
 
 def _spread_points(
-    graph: NavGraph, rng: np.random.Generator, n: int, min_gap: float, avoid: np.ndarray
+    graph: NavGraph,
+    rng: np.random.Generator,
+    n: int,
+    min_gap: float,
+    avoid: np.ndarray,
+    min_from_centre: float = 0.0,
 ) -> np.ndarray:
-    """n free points at least `min_gap` from each other and from `avoid` (A, 2)."""
+    """n free points at least `min_gap` from each other and from `avoid` (A, 2), and at least
+    `min_from_centre` from the arena's centre."""
     points = list(avoid)
     out = []
+    centre = np.array([graph.width, graph.height]) / 2
     for _ in range(200 * max(n, 1)):
         if len(out) == n:
             break
         p = graph.sample_free(rng, 1)[0]
+        if np.hypot(*(p - centre)) < min_from_centre:
+            continue
         if all(np.hypot(*(p - q)) >= min_gap for q in points):
             points.append(p)
             out.append(p)
@@ -123,10 +166,18 @@ def _robot_goals(
     graph: NavGraph, rng: np.random.Generator, starts: np.ndarray, cfg: EnvConfig
 ) -> np.ndarray:
     lo, hi = cfg.robot_goal_distance
+    centre = np.array([graph.width, graph.height]) / 2
     goals: list[np.ndarray] = []
     for s in starts:
         for attempt in range(2000):
-            g = graph.sample_free(rng, 1)[0]
+            if cfg.robot_routes == "crossing":  # CrowdNav's circle crossing, in free space
+                r = cfg.robot_goal_jitter * np.sqrt(rng.uniform()) * (1 + attempt / 500)
+                a = rng.uniform(-np.pi, np.pi)
+                g = 2 * centre - s + r * np.array([np.cos(a), np.sin(a)])
+                if not graph.is_free(g[None])[0]:
+                    continue
+            else:
+                g = graph.sample_free(rng, 1)[0]
             d = np.hypot(*(g - s))
             far_enough = lo * (0.5 if attempt > 1000 else 1.0) <= d <= hi
             if far_enough and all(np.hypot(*(g - q)) >= 1.0 for q in goals):
@@ -150,7 +201,11 @@ def sample_scene(cfg: EnvConfig, rng: np.random.Generator, graphs=None) -> Scene
         return NavGraph(layout.obstacles, layout.width, layout.height, clearance)
 
     robot_graph = graph(cfg.robot.radius + 0.3)
-    starts = _spread_points(robot_graph, rng, cfg.num_robots, 1.0, np.zeros((0, 2)))
+    # crossing routes mirror the start through the centre: a start too near it has no far goal
+    from_centre = cfg.robot_goal_distance[0] / 2 if cfg.robot_routes == "crossing" else 0.0
+    starts = _spread_points(
+        robot_graph, rng, cfg.num_robots, cfg.robot_spacing, np.zeros((0, 2)), from_centre
+    )
     goals = _robot_goals(robot_graph, rng, starts, cfg)
     headings = rng.uniform(-np.pi, np.pi, cfg.num_robots)
     n_peds = int(rng.integers(cfg.num_pedestrians[0], cfg.num_pedestrians[1] + 1))

@@ -67,6 +67,8 @@ class World:
             rng,
             graph_for,
             cfg.dt,
+            goal_rule=cfg.pedestrian_goal_rule,
+            goal_range=cfg.pedestrian_goal_range,
         )
         self._human_bodies = [
             self._add_disk(p, r, HUMAN_MASS, HUMAN, i)
@@ -140,7 +142,14 @@ class World:
             return begin
 
         self.space.on_collision(ROBOT, STATIC, begin=touch(COLLISION_OBSTACLE))
-        self.space.on_collision(ROBOT, HUMAN, begin=touch(COLLISION_HUMAN))
+        if self.cfg.pedestrian_collision == "body":
+            self.space.on_collision(ROBOT, HUMAN, begin=touch(COLLISION_HUMAN))
+        else:  # "legs": robots pass through the body disk; `_leg_contacts` tests the legs
+
+            def ignore(arbiter: pymunk.Arbiter, space, data) -> None:
+                arbiter.process_collision = False
+
+            self.space.on_collision(ROBOT, HUMAN, begin=ignore)
         self.space.on_collision(ROBOT, ROBOT, begin=touch(COLLISION_ROBOT))
 
     # -- stepping ---------------------------------------------------------------------------
@@ -193,8 +202,20 @@ class World:
             self.crowd.sync(humans[:, :2], humans[:, 2:])
             self.legs = self.crowd.legs()
 
+    def _leg_contacts(self) -> None:
+        """Robots touching a leg circle (the "legs" collision shape of pedestrians)."""
+        if not len(self.crowd):
+            return
+        legs = self.legs.reshape(-1, 3)
+        for i in np.flatnonzero(self.active):
+            gap = np.hypot(*(legs[:, :2] - self.robot_pose[i, :2]).T) - legs[:, 2]
+            if gap.min() < self.cfg.robot.radius:
+                self._contacts[i].add(COLLISION_HUMAN)
+
     def _classify(self) -> list[str | None]:
         """Terminal events of this step; done robots leave the world after the scan."""
+        if self.cfg.pedestrian_collision == "legs":
+            self._leg_contacts()
         events: list[str | None] = [None] * len(self.active)
         at_goal = self.distances_to_goal() < self.cfg.goal_radius
         for i in np.flatnonzero(self.active):
