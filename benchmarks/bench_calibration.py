@@ -39,10 +39,27 @@ EVENT_OF = {
 }
 SEED0 = 10_000
 
-# One factor at a time against the calibrated test scenario (name, EnvConfig overrides).
+# One factor at a time: the calibrated test scenario with one value set back to the paper's
+# text, to the authors' build or to what coopuq had before calibration (name, overrides).
 FACTORS: list[tuple[str, dict]] = [
     ("calibrated test scenario", {}),
-]
+    ("arena: the paper's 10-15 m layouts (goals >= 7 m)", {"arena": "paper",
+                                                           "robot_goal_distance": [7.0, 20.0]}),
+    ("robot goals anywhere >= 5 m (authors)", {"robot_routes": "random",
+                                               "robot_goal_distance": [5.0, 30.0]}),
+    ("robot goals anywhere 12-20 m", {"robot_routes": "random"}),
+    ("10 pedestrians (authors)", {"num_pedestrians": [10, 10]}),
+    ("pedestrian speed 0.8-1.5 m/s (paper)", {"pedestrian_speed": [0.8, 1.5]}),
+    ("pedestrians collide as body disks (paper radius)", {"pedestrian_collision": "body"}),
+    ("pedestrian goals anywhere (paper)", {"pedestrian_goal_range": None}),
+    ("pedestrian goal on arrival within 9 m (authors)", {"pedestrian_goal_rule": "arrival",
+                                                         "pedestrian_goal_range": 9.0}),
+    ("robot starts 1.5 m apart (authors)", {"robot_spacing": 1.5}),
+    ("before calibration (coopuq 0.1 test scenario)", {
+        "arena": "paper", "pedestrian_collision": "body", "pedestrian_speed": [0.8, 1.5],
+        "pedestrian_goal_range": None, "robot_routes": "random",
+        "robot_goal_distance": [4.0, 14.0]}),
+]  # fmt: skip
 
 
 def _episode(args: tuple[str, dict, int, str]) -> list[dict]:
@@ -119,7 +136,10 @@ def print_row_table(rows: list[tuple[str, dict, tuple]]) -> None:
     )
     for name, row, still in rows:
         cells = [_fmt_rate(row[k]) for k in RATES]
-        cells += [f"{row['NT'][0]:.1f} ± {row['NT'][1]:.1f}", f"{row['PL'][0]:.1f} ± {row['PL'][1]:.1f}"]
+        cells += [
+            f"{row['NT'][0]:.1f} ± {row['NT'][1]:.1f}",
+            f"{row['PL'][0]:.1f} ± {row['PL'][1]:.1f}",
+        ]
         cells.append(f"{still[0]:.2f} [{still[1]:.3f}], median {still[2]:.1f} s")
         print(f"| {name} | " + " | ".join(cells) + " |")
 
@@ -137,6 +157,7 @@ def main() -> None:
     p.add_argument("--scenarios", nargs="*",
                    default=["test", "unseen_layouts", "dense_crowd", "rushing"])  # fmt: skip
     p.add_argument("--factors", action="store_true", help="also the one-factor table (test)")
+    p.add_argument("--factor-episodes", type=int, default=None, help="default: --episodes")
     p.add_argument("--workers", type=int, default=2)
     args = p.parse_args()
     still_n = args.still_episodes or args.episodes
@@ -151,10 +172,12 @@ def main() -> None:
         print_row_table(rows)
         if args.factors:
             frows = []
+            fn = args.factor_episodes or args.episodes
             for name, overrides in FACTORS:
-                row, still = measure("test", overrides, args.episodes, still_n, pool)
+                row, still = measure("test", overrides, fn, fn, pool)
                 frows.append((name, row, still))
-            print(f"\n## One factor at a time on the test scenario, {args.episodes} episodes\n")
+                print(f"  {name}: done", file=sys.stderr, flush=True)
+            print(f"\n## One factor at a time on the test scenario, {fn} episodes\n")
             print_row_table(frows)
     print(f"\n{time.perf_counter() - t0:.0f} s with {args.workers} workers")
 

@@ -1,10 +1,19 @@
-# Out of distribution (c): rushing pedestrians, maximum speeds up to 2 m/s (drawn in 1.0-2.0 m/s),
-# test crowd size (7-10) on the training layouts.
+# Out of distribution (c, §V-A): rushing pedestrians, maximum speeds up to 2 m/s (drawn in 1.0-2.0).
+# Everything else as `test`, calibrated against Table II's NavMesh row
+# (benchmarks/bench_calibration.py; README "Calibration"). Sources of each value:
 scenario: rushing
 layouts: [office, corner, hall]
-num_robots: 3
-num_pedestrians: [7, 10]
-pedestrian_radius: [0.3, 0.4]
-pedestrian_speed: [1.0, 2.0]
-goal_interval: [3.0, 5.0]
-max_range: 7.0
+arena: authors               # authors' Unity build: spawn areas 13x19, 15x17, 13x15 m
+                             # (§V-A: 10-15 m, too small for Table II's 13.9 m NavMesh paths)
+num_robots: 3                # §V-A
+num_pedestrians: [7, 10]     # §V-A (test)
+pedestrian_radius: [0.3, 0.4]  # §V-A: body radius (ORCA among pedestrians, leg geometry)
+pedestrian_collision: legs   # authors' build: a pedestrian collides as its two legs
+pedestrian_speed: [1.0, 2.0] # §V-A: up to 2 m/s
+goal_interval: [3.0, 5.0]    # §V-A: a new goal every 3-5 s
+pedestrian_goal_range: 3.0   # ours: new goals within 3 m (authors: within 9 m, on arrival);
+                             # measured: wider ranges sweep the arena and exceed CR NPC 0.41
+robot_routes: crossing       # ours: goals across the arena's centre from the start, as in
+robot_goal_distance: [12.0, 20.0]  # CrowdNav's circle crossing (authors: goals >= 5 m away);
+                             # gives Table II's path length and robot-robot encounters
+max_range: 7.0               # §V-A

@@ -185,12 +185,17 @@ class Crowd:
             return
 
     def _draw_goal(self, graph: NavGraph, position: np.ndarray) -> np.ndarray:
-        """A free point, within `goal_range` of `position` when a range is set."""
+        """A free point, uniform within `goal_range` of `position` when a range is set."""
         if self.goal_range is None:
             return graph.sample_free(self.rng, 1)[0]
-        candidates = graph.sample_free(self.rng, 32)
-        near = np.hypot(*(candidates - position).T) <= self.goal_range
-        return candidates[int(np.argmax(near))]  # the first near one (or any if none is)
+        for _ in range(20):
+            r = self.goal_range * np.sqrt(self.rng.uniform(size=16))
+            a = self.rng.uniform(-np.pi, np.pi, 16)
+            candidates = position + np.column_stack([r * np.cos(a), r * np.sin(a)])
+            free = candidates[graph.is_free(candidates)]
+            if len(free):
+                return free[0]
+        return graph.nearest_free(position)  # boxed in: stay put
 
     def _update_intentions(self, t: float) -> None:
         """Goal changes that are due, waypoint progress, and replanning when a path is blocked."""

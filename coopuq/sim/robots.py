@@ -3,7 +3,7 @@
 An action is the desired 2-D velocity in the robot frame (x forward, y left), in m/s.
 Each step the simulator:
 
-1. clips the desired speed to `max_speed` (the direction is kept; documented clipping);
+1. clips the desired speed to `max_speed` (the direction is kept, however large the action);
 2. rotates it into the world frame with the current heading;
 3. moves the actual velocity towards it by at most `max_accel · dt` (the low-level controller);
 4. turns the heading towards the direction of travel by at most `max_yaw_rate · dt`, and only
@@ -16,11 +16,14 @@ LiDAR mount would.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
 
 import numpy as np
 
 from coopuq.geometry import rotate_vectors, wrap_angle
+from coopuq.sim.checks import describe, real_number
 
 
 @dataclass(frozen=True)
@@ -33,9 +36,26 @@ class RobotConfig:
     max_yaw_rate: float = 2.0  # rad/s
     turn_min_speed: float = 0.05  # m/s; below this the heading is kept
 
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            zero_ok = f.name == "turn_min_speed"
+            number = real_number(value)
+            if (
+                number is None
+                or not np.isfinite(number)
+                or number < 0
+                or (number == 0 and not zero_ok)
+            ):
+                least = ">= 0" if zero_ok else "> 0"
+                raise ValueError(f"robot.{f.name} must be a finite number {least}, got {value!r}")
+
 
 def clip_speed(velocity: np.ndarray, max_speed: float) -> np.ndarray:
-    """Scale velocities (..., 2) whose norm exceeds `max_speed` back onto the limit."""
+    """Scale velocities (..., 2) whose norm exceeds `max_speed` back onto the limit.
+
+    The norm must be finite: `action_velocity` brings huge actions into range first.
+    """
     speed = np.hypot(velocity[..., 0], velocity[..., 1])
     scale = np.minimum(1.0, max_speed / np.maximum(speed, 1e-12))
     return velocity * scale[..., None]
@@ -65,22 +85,63 @@ def command_to_world(action: np.ndarray, heading: np.ndarray, max_speed: float) 
     return rotate_vectors(clip_speed(action, max_speed), heading)
 
 
-def validate_actions(actions: dict, agents: list[str]) -> np.ndarray:
+# Beyond this a component could overflow the speed norm (float64 ends at 1.8e308). An action so
+# large is clipped to max_speed anyway, so it is scaled down to this size, its direction kept.
+LARGEST_ACTION = 1e150
+
+
+def action_velocity(value, agent: str) -> tuple[float, float]:
+    """One agent's action as finite floats (vx, vy); anything else is a ValueError.
+
+    Only real numbers are actions: complex values would lose their imaginary part, and bools,
+    text and objects are mistakes. NaN and inf are refused rather than read as "stop", so a
+    policy that diverges is noticed at once.
+    """
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError, OverflowError):  # ragged sequences, objects numpy rejects
+        raw = None
+    if raw is None or raw.dtype.kind not in "iuf":
+        kind = "unreadable" if raw is None else f"dtype {raw.dtype}"
+        raise ValueError(
+            f"action for agent {agent!r} must be real numbers (vx, vy), got {kind}: "
+            f"{describe(value)}"
+        )
+    if raw.shape != (2,):
+        raise ValueError(
+            f"action for agent {agent!r} must have shape (2,) (vx, vy in the robot frame), "
+            f"got shape {raw.shape}"
+        )
+    if raw.dtype.itemsize > 8:  # long double: beyond float64's range it becomes inf, refused
+        with np.errstate(over="ignore"):
+            raw = raw.astype(np.float64)
+    vx, vy = (float(v) for v in raw.tolist())
+    if not (math.isfinite(vx) and math.isfinite(vy)):
+        raise ValueError(f"action for agent {agent!r} contains NaN or inf: {[vx, vy]}")
+    largest = max(abs(vx), abs(vy))
+    if largest > LARGEST_ACTION:
+        vx, vy = vx / largest * LARGEST_ACTION, vy / largest * LARGEST_ACTION
+    return vx, vy
+
+
+def validate_actions(actions, agents: list[str], known=None) -> np.ndarray:
     """Stack a {agent: (2,)} action dict in `agents` order, rejecting bad actions.
 
-    Raises ValueError naming the agent for a missing action, a wrong shape or a NaN/inf.
+    Raises ValueError naming the agent for a missing action, a wrong shape or dtype, a NaN/inf,
+    or an agent outside `known` (names, as a list or dict; default `agents`). Actions of known
+    agents that are not in `agents` (done ones) are ignored.
     """
+    if not isinstance(actions, Mapping):
+        raise ValueError(
+            f"actions must be a dict {{agent: (vx, vy)}}, got {type(actions).__name__}"
+        )
+    known = agents if known is None else known
+    unknown = [a for a in actions if a not in known]
+    if unknown:
+        raise ValueError(f"actions for unknown agent(s) {describe(unknown)}; agents: {list(known)}")
     out = np.zeros((len(agents), 2), dtype=np.float64)
     for i, agent in enumerate(agents):
         if agent not in actions:
             raise ValueError(f"missing action for agent {agent!r}")
-        a = np.asarray(actions[agent], dtype=np.float64)
-        if a.shape != (2,):
-            raise ValueError(
-                f"action for agent {agent!r} must have shape (2,) (vx, vy in the robot frame), "
-                f"got shape {a.shape}"
-            )
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"action for agent {agent!r} contains NaN or inf: {a.tolist()}")
-        out[i] = a
+        out[i] = action_velocity(actions[agent], agent)
     return out
