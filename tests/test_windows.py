@@ -95,9 +95,12 @@ def test_none_is_own_scans_and_early_adds_to_it(root):
 
 def test_static_structure_stays_still_across_the_window(root):
     ds = WindowDataset(root, "train", WindowConfig(fusion="none"))
-    fut = ds[40]["future"].numpy()
-    inter, union = np.logical_and.reduce(fut > 0.5), np.logical_or.reduce(fut > 0.5)
-    assert inter.sum() > 0.6 * union.sum()  # obstacles and walls dominate and do not move
+    inter = union = 0
+    for k in range(0, min(len(ds), 400), 20):  # over many windows: some see only pedestrians
+        fut = ds[k]["future"].numpy() > 0.5
+        inter += np.logical_and.reduce(fut).sum()
+        union += np.logical_or.reduce(fut).sum()
+    assert inter > 0.6 * union  # obstacles and walls dominate and do not move
 
 
 def test_localisation_noise_is_deterministic_and_only_on_shared_data(root):
@@ -118,7 +121,13 @@ def test_late_neighbour_window_is_its_own_window_at_the_send_time(root):
     none = WindowDataset(root, "train", WindowConfig(fusion="none"))
     reader = ShardReader(root / "train-00000.h5")
     ep = reader.episode(0)
-    t, i = 25, 0
+    windows = {tuple(row) for row in late.items.tolist()}
+    t, i = next(  # a window whose robot hears someone at the send time t - 2
+        (t, i)
+        for t in range(7, 40)
+        for i in range(3)
+        if (0, 0, i, t) in windows and (0, 0, i, t - 2) in windows and late.neighbours(ep, i, t - 2)
+    )
     item = late[find(late, 0, 0, i, t)]
     nbrs = late.neighbours(ep, i, t - 2)
     assert nbrs and item["neighbor_past"].shape == (2, 5, 64, 64)
