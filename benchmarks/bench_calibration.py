@@ -11,7 +11,8 @@ under any policy's collision rate with pedestrians.
 
 Rates are given as mean ± std across the three robots (as the paper reports) and, in brackets,
 the standard error of the pooled rate with episodes as clusters (robots of one episode are not
-independent). Episode seeds start at 10,000, away from the seeds tests and examples use.
+independent). Episode seeds start at 10,000 (`--seed0`), away from the seeds tests and examples
+use; the calibration was tuned on seeds 10,000-10,149 and checked on 20,000+ (`--seed0 20000`).
 """
 
 from __future__ import annotations
@@ -91,8 +92,10 @@ def _episode(args: tuple[str, dict, int, str]) -> list[dict]:
 _ENVS: dict = {}
 
 
-def run_episodes(scenario: str, overrides: dict, episodes: int, mode: str, pool) -> list:
-    jobs = [(scenario, overrides, SEED0 + k, mode) for k in range(episodes)]
+def run_episodes(
+    scenario: str, overrides: dict, episodes: int, mode: str, pool, seed0: int = SEED0
+) -> list:
+    jobs = [(scenario, overrides, seed0 + k, mode) for k in range(episodes)]
     return list(pool.map(_episode, jobs, chunksize=4))
 
 
@@ -144,9 +147,11 @@ def print_row_table(rows: list[tuple[str, dict, tuple]]) -> None:
         print(f"| {name} | " + " | ".join(cells) + " |")
 
 
-def measure(scenario: str, overrides: dict, episodes: int, still_episodes: int, pool):
-    nav = run_episodes(scenario, overrides, episodes, "navmesh", pool)
-    still = run_episodes(scenario, overrides, still_episodes, "still", pool)
+def measure(
+    scenario: str, overrides: dict, episodes: int, still_episodes: int, pool, seed0: int = SEED0
+):
+    nav = run_episodes(scenario, overrides, episodes, "navmesh", pool, seed0)
+    still = run_episodes(scenario, overrides, still_episodes, "still", pool, seed0)
     return navmesh_row(nav), standstill(still)
 
 
@@ -159,6 +164,7 @@ def main() -> None:
     p.add_argument("--factors", action="store_true", help="also the one-factor table (test)")
     p.add_argument("--factor-episodes", type=int, default=None, help="default: --episodes")
     p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--seed0", type=int, default=SEED0, help="first episode seed")
     args = p.parse_args()
     still_n = args.still_episodes or args.episodes
     ctx = multiprocessing.get_context("spawn")
@@ -166,15 +172,15 @@ def main() -> None:
     with ProcessPoolExecutor(args.workers, mp_context=ctx) as pool:
         rows = []
         for scenario in args.scenarios:
-            row, still = measure(scenario, {}, args.episodes, still_n, pool)
+            row, still = measure(scenario, {}, args.episodes, still_n, pool, args.seed0)
             rows.append((scenario, row, still))
-        print(f"## NavMesh row, {args.episodes} episodes per scenario (seeds {SEED0}+)\n")
+        print(f"## NavMesh row, {args.episodes} episodes per scenario (seeds {args.seed0}+)\n")
         print_row_table(rows)
         if args.factors:
             frows = []
             fn = args.factor_episodes or args.episodes
             for name, overrides in FACTORS:
-                row, still = measure("test", overrides, fn, fn, pool)
+                row, still = measure("test", overrides, fn, fn, pool, args.seed0)
                 frows.append((name, row, still))
                 print(f"  {name}: done", file=sys.stderr, flush=True)
             print(f"\n## One factor at a time on the test scenario, {fn} episodes\n")
