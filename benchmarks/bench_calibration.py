@@ -50,7 +50,7 @@ FACTORS: list[tuple[str, dict]] = [
                                                "robot_goal_distance": [5.0, 30.0]}),
     ("robot goals anywhere 12-20 m", {"robot_routes": "random"}),
     ("10 pedestrians (authors)", {"num_pedestrians": [10, 10]}),
-    ("pedestrian speed 0.8-1.5 m/s (paper)", {"pedestrian_speed": [0.8, 1.5]}),
+    ("pedestrian speed 0.8-1.2 m/s (authors)", {"pedestrian_speed": [0.8, 1.2]}),
     ("pedestrians collide as body disks (paper radius)", {"pedestrian_collision": "body"}),
     ("pedestrian goals anywhere (paper)", {"pedestrian_goal_range": None}),
     ("pedestrian goal on arrival within 9 m (authors)", {"pedestrian_goal_rule": "arrival",

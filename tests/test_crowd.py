@@ -9,10 +9,10 @@ from coopuq.sim.pedestrians import GaitConfig, leg_circles
 from coopuq.sim.scenarios import sample_scene
 
 CALIBRATED = {  # scenario: (pedestrian count range (§V-A), max speed range)
-    "train": ((5, 10), (0.8, 1.2)),  # speeds: the authors' build (calibration)
-    "test": ((7, 10), (0.8, 1.2)),
-    "unseen_layouts": ((7, 10), (0.8, 1.2)),
-    "dense_crowd": ((12, 15), (0.8, 1.2)),
+    "train": ((5, 10), (0.8, 1.5)),
+    "test": ((7, 10), (0.8, 1.5)),
+    "unseen_layouts": ((7, 10), (0.8, 1.5)),
+    "dense_crowd": ((12, 15), (0.8, 1.5)),
     "rushing": ((7, 10), (1.0, 2.0)),  # §V-A: up to 2 m/s
 }
 ARENAS = {"corner": (13.0, 19.0), "hall": (15.0, 17.0), "office": (13.0, 15.0)}

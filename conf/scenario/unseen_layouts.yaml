@@ -9,7 +9,7 @@ num_robots: 3                # §V-A
 num_pedestrians: [7, 10]     # §V-A (test)
 pedestrian_radius: [0.3, 0.4]  # §V-A: body radius (ORCA among pedestrians, leg geometry)
 pedestrian_collision: legs   # authors' build: a pedestrian collides as its two legs
-pedestrian_speed: [0.8, 1.2] # authors' build (§V-A says 0.8-1.5 m/s)
+pedestrian_speed: [0.8, 1.5] # §V-A (the authors' build: 0.8-1.2; measured: no difference)
 goal_interval: [3.0, 5.0]    # §V-A: a new goal every 3-5 s
 pedestrian_goal_range: 3.0   # ours: new goals within 3 m (authors: within 9 m, on arrival);
                              # measured: wider ranges sweep the arena and exceed CR NPC 0.41
