@@ -8,22 +8,23 @@ from coopuq.sim import load_scenario, parallel_env
 from coopuq.sim.pedestrians import GaitConfig, leg_circles
 from coopuq.sim.scenarios import sample_scene
 
-PAPER = {  # scenario: (pedestrian count range, max speed range)
+CALIBRATED = {  # scenario: (pedestrian count range (§V-A), max speed range)
     "train": ((5, 10), (0.8, 1.5)),
     "test": ((7, 10), (0.8, 1.5)),
     "unseen_layouts": ((7, 10), (0.8, 1.5)),
     "dense_crowd": ((12, 15), (0.8, 1.5)),
-    "rushing": ((7, 10), (1.0, 2.0)),
+    "rushing": ((7, 10), (1.0, 2.0)),  # §V-A: up to 2 m/s
 }
+ARENAS = {"corner": (13.0, 19.0), "hall": (15.0, 17.0), "office": (13.0, 15.0)}
 
 
-@pytest.mark.parametrize("name", sorted(PAPER))
-def test_sampled_scenes_match_the_paper(name):
+@pytest.mark.parametrize("name", sorted(CALIBRATED))
+def test_sampled_scenes_match_the_calibrated_scenarios(name):
     cfg = load_scenario(name)
     rng = np.random.default_rng(0)
     scenes = [sample_scene(cfg, rng) for _ in range(40)]
     counts = [len(s.pedestrians) for s in scenes]
-    (lo, hi), (vlo, vhi) = PAPER[name]
+    (lo, hi), (vlo, vhi) = CALIBRATED[name]
     assert min(counts) >= lo and max(counts) <= hi
     assert len(set(counts)) >= 3  # the range is actually sampled
     radii = np.array([p.radius for s in scenes for p in s.pedestrians])
@@ -35,9 +36,19 @@ def test_sampled_scenes_match_the_paper(name):
     sizes = {(s.width, s.height) for s in scenes}
     if name == "unseen_layouts":
         assert len(sizes) > 10  # a new layout per episode
-        assert all(10 <= w <= 15 and 10 <= h <= 15 for w, h in sizes)
+        assert all(13 <= w <= 19 and 13 <= h <= 19 for w, h in sizes)
     else:
         assert {s.layout for s in scenes} == {"office", "corner", "hall"}
+        assert all((s.width, s.height) == ARENAS[s.layout] for s in scenes)
+    # crossing routes: 12-20 m from start to goal, on the far side of the arena's centre
+    for s in scenes:
+        centre = np.array([s.width, s.height]) / 2
+        start, goal = s.robot_starts[:, :2], s.robot_goals
+        dist = np.linalg.norm(goal - start, axis=1)
+        assert np.all(dist >= 6.0 - 1e-9) and np.all(dist <= 20.0 + 1e-9)  # lo halves if stuck
+        assert np.mean(dist >= 12.0) > 0.8
+        assert np.all(np.sum((start - centre) * (goal - centre), axis=1) < 0)
+    assert cfg.pedestrian_collision == "legs" and cfg.pedestrian_goal_range == 3.0
     if name == "rushing":
         assert speeds.max() > 1.8
 
