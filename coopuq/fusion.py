@@ -3,7 +3,7 @@
 All functions are differentiable torch, batched over any trailing dims: the first dim of an
 input stacks what is reduced (M VAE samples, or N robots' maps already warped into the ego
 frame), the rest (h, H, W or anything else) is carried through. Uncertainty maps are normalised
-to [0, 1] (binary entropy / ln 2, DESIGN.md).
+to [0, 1] (binary entropy / ln 2, docs/conventions.md).
 """
 
 from __future__ import annotations

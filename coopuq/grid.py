@@ -1,4 +1,7 @@
-"""The occupancy-grid convention shared by every grid module (DESIGN.md): size and resolution."""
+"""The occupancy-grid convention shared by every grid module: size and resolution.
+
+Indexing and cell extents: docs/conventions.md, "The occupancy grid".
+"""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Ground-truth occupancy of a simulated world in any ego frame (DESIGN.md 'Ground truth').
+"""Ground-truth occupancy of a simulated world in any ego frame (docs/conventions.md, 'Labels').
 
 A cell is occupied when a shape dilated by half a cell contains the cell's centre: solid convex
 obstacles, the arena's border walls as lines, and circles (pedestrians' legs, other robots).
@@ -223,7 +223,7 @@ def _convex_vertices(poly: np.ndarray, i: int) -> np.ndarray:
 
 
 class GroundTruthRasterizer:
-    """True occupancy of a simulated world in any ego frame (DESIGN.md 'Ground truth').
+    """True occupancy of a simulated world in any ego frame (docs/conventions.md, 'Labels').
 
     A cell is occupied when a shape dilated by half a cell contains the cell's centre, i.e.
     distance(centre, shape) <= resolution / 2, for: the solid convex obstacle polygons (inside

@@ -1,7 +1,7 @@
 """Occupancy grids: scans to hit grids and warping grids between frames.
 
-The grid (DESIGN.md): `size` x `size` cells of `resolution` metres centred on the robot, in the
-robot's frame. With half = size / 2, `grid[r, c]` covers ego x in [(c - half) res,
+The grid (docs/conventions.md): `size` x `size` cells of `resolution` metres centred on the
+robot, in the robot's frame. With half = size / 2, `grid[r, c]` covers ego x in [(c - half) res,
 (c - half + 1) res) and ego y in [(r - half) res, (r - half + 1) res): columns run along +x
 (forward), rows along +y (left). A point's cell is (floor(y / res) + half, floor(x / res) + half),
 with the division evaluated as a product with 1 / res (exactly 10 for 0.1 m cells); cell centres

@@ -10,8 +10,8 @@ Channels (Foxglove protobuf schemas; every message's log and publish time is
   Foxglove draws hits only.
 - ``/robot_<i>/ground_truth`` (``foxglove.Grid``, frame ``robot_<i>``): with ``ground_truth``
   only, while robot i is active: one little-endian float32 field ``occupancy``, its pose the
-  grid's lower-left corner (−S/2·res, −S/2·res) so that ``grid[r, c]`` lands where DESIGN.md
-  puts it (columns along +x, rows along +y).
+  grid's lower-left corner (−S/2·res, −S/2·res) so that ``grid[r, c]`` lands where
+  docs/conventions.md puts it (columns along +x, rows along +y).
 - ``/scene`` (``foxglove.SceneUpdate``, frame ``world``): when the episode has a world or goals:
   arena walls, obstacles, goals, robots and pedestrians, every step.
 

@@ -1,9 +1,9 @@
 """Resampling real recordings onto the dataset's conventions: beams, 10 Hz ticks and poses.
 
 A recording's LiDAR has its own field of view, beam spacing and validity rules; the dataset's
-scans use one `BeamLayout` (DESIGN.md: beam k at -pi + k 2 pi / B, 7 m) where a beam with no
-return reads `layout.max_range`. Recordings are also timed by their sensors, not by the 10 Hz
-simulation clock, so scans are picked per tick and poses are interpolated at the picked times.
+scans use one `BeamLayout` (docs/conventions.md: beam k at -pi + k 2 pi / B, 7 m) where a beam
+with no return reads `layout.max_range`. Recordings are also timed by their sensors, not by the
+10 Hz simulation clock, so scans are picked per tick and poses are interpolated at the picked times.
 A sensor's clock can also jump (a clock reset, an NTP step, a recording paused and resumed):
 `split_at_gaps` cuts the scans into stretches of a continuous clock first, and
 `resample_times` refuses to put ticks across a gap, so no scan is ever repeated over one.

@@ -1,7 +1,7 @@
 """Prediction windows for learning: τ past grids, h future labels, neighbours' data.
 
 For robot i and time t every frame of the window, past and future, is expressed in the ego
-frame at t (DESIGN.md). Per fusion mode:
+frame at t (docs/conventions.md). Per fusion mode:
 
 * `none`: the robot's own scans at t−τ+1 … t.
 * `early` (eq. 3–4): neighbours within `comm_radius` send their scans; each scan taken at

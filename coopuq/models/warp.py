@@ -1,9 +1,10 @@
 """Warping grids from neighbours' frames into the ego frame, in torch (Γ of eq. 4 on maps).
 
 The torch counterpart of `coopuq.ogm.warp_grid(..., order=1)` for batches of maps inside a
-model: `grid[r, c]` covers x ∈ [(c − S/2)·res, …) and y ∈ [(r − S/2)·res, …) (DESIGN.md), so
-with `align_corners=False` the normalised sampling coordinate of a point is simply its metric
-coordinate divided by the half extent S·res/2 (x along columns, y along rows). Each ego cell
+model: `grid[r, c]` covers x ∈ [(c − S/2)·res, …) and y ∈ [(r − S/2)·res, …)
+(docs/conventions.md), so with `align_corners=False` the normalised sampling coordinate of a
+point is simply its metric coordinate divided by the half extent S·res/2 (x along columns, y
+along rows). Each ego cell
 centre is moved into the neighbour frame and the neighbour's map sampled there bilinearly
 between cell centres, taps off the grid counting as 0; cells whose centre falls outside the
 neighbour's grid are not covered and hold 0.
