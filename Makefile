@@ -1,5 +1,5 @@
 # One command sets up and runs the main job, one sets up and runs the tests:
-#   make demo     # venv + install + the Table I sweep at the default (demo) scale (~20 min)
+#   make demo     # venv + install + the Table I sweep at the default (demo) scale (about 20 min)
 #   make test     # venv + install + the test suite
 #   make episode  # venv + install + simulate and render test-scenario episodes
 # TORCH picks the PyTorch build installed before the project (a CPU build by default);
@@ -16,11 +16,15 @@ STAMP   = $(VENV)/.coopuq-installed
 setup: $(STAMP)
 
 $(STAMP): pyproject.toml
+	@echo "setting up $(VENV): creating the virtual environment and upgrading pip ..."
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
+	@echo "setting up $(VENV): installing PyTorch ($(TORCH); pick another build with TORCH=...) ..."
 	$(PY) -m pip install --quiet "$(TORCH)"
+	@echo "setting up $(VENV): installing coopuq and its dependencies (editable, with the dev tools) ..."
 	$(PY) -m pip install --quiet -e ".[dev]"
 	touch $(STAMP)
+	@echo "setting up $(VENV): done (activate it with: source $(VENV)/bin/activate)"
 
 demo: setup
 	$(PY) -m coopuq.run -m fusion=early,late,none $(ARGS)
