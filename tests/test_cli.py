@@ -34,6 +34,7 @@ def test_main_job_renders_and_reports(tmp_path):
     r = run(["job=episodes", "scale=smoke", "seed=4", f"hydra.run.dir={out}"], cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert "episode 0: events" in r.stdout and "SR" in r.stdout
+    assert "SR success" in r.stdout and "AA mean acceleration (m/s^2)" in r.stdout
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["scenario"] == "test" and metrics["episodes"] == 1
     assert 0.0 <= metrics["SR"] <= 1.0
@@ -41,6 +42,19 @@ def test_main_job_renders_and_reports(tmp_path):
     assert rates == pytest.approx(1.0)  # every robot ends in exactly one way
     assert (out / "episode_000.gif").stat().st_size > 1000
     assert (out / ".hydra" / "config.yaml").is_file()
+
+
+def test_summary_legend_explains_every_column():
+    from coopuq.jobs.episodes import _format_summary
+
+    keys = ["SR", "CR_obs", "CR_npc", "CR_robot", "TR", "NT", "PL", "AA", "AA_authors"]
+    stats = {"episodes": 2, "robots": 6, **{k: 0.5 for k in keys}}
+    counts, head, row, legend = _format_summary(stats).splitlines()
+    assert counts == "2 episodes, 6 robots"
+    assert head.replace("|", " ").split() == keys and row.split(" | ")[0].strip() == "0.500"
+    explained = {k for k in keys if f"{k} " in legend}
+    assert explained == set(keys), set(keys) - explained
+    assert "(s)" in legend and "(m)" in legend and "(m/s^2)" in legend
 
 
 def test_same_seed_same_metrics(tmp_path):

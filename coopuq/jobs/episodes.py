@@ -89,12 +89,21 @@ def _describe(ep: EpisodeRecord, index: int) -> str:
     return "\n".join(lines)
 
 
+SUMMARY_LEGEND = (
+    "SR success, CR_obs / CR_npc / CR_robot collision with obstacles / pedestrians / robots, "
+    "TR timeout (rates over robots); NT navigation time (s) and PL path length (m) over robots "
+    "that reached their goal; AA mean acceleration (m/s^2); AA_authors the authors' "
+    "per-episode sum of |change in speed| (m/s)"
+)
+
+
 def _format_summary(stats: dict) -> str:
     keys = ["SR", "CR_obs", "CR_npc", "CR_robot", "TR", "NT", "PL", "AA", "AA_authors"]
     width = {k: max(8, len(k)) for k in keys}
     head = " | ".join(f"{k:>{width[k]}s}" for k in keys)
     row = " | ".join(f"{stats[k]:{width[k]}.3f}" for k in keys)
-    return f"{stats['episodes']} episodes, {stats['robots']} robots\n{head}\n{row}"
+    counts = f"{stats['episodes']} episodes, {stats['robots']} robots"
+    return f"{counts}\n{head}\n{row}\n{SUMMARY_LEGEND}"
 
 
 def run(job: EpisodesJob) -> dict:
