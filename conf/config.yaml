@@ -13,6 +13,7 @@ defaults:
   - experiment: null
   - override hydra/job_logging: none
   - override hydra/hydra_logging: none
+  - override hydra/help: coopuq
 
 job: predict
 seed: 0

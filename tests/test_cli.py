@@ -106,6 +106,7 @@ def test_wheel_ships_the_configs(tmp_path):
     (wheel,) = wheel_dir.glob("coopuq-*.whl")
     names = zipfile.ZipFile(wheel).namelist()
     assert "coopuq/conf/config.yaml" in names and "coopuq/conf/scenario/test.yaml" in names
+    assert "coopuq/conf/hydra/help/coopuq.yaml" in names
     target = tmp_path / "site"
     subprocess.run(
         [
@@ -135,6 +136,42 @@ def test_wheel_ships_the_configs(tmp_path):
     r = run(["--cfg", "job"], cwd=tmp_path, env=env)
     assert r.returncode == 0, r.stderr
     assert "num_pedestrians" in r.stdout
+    r = run(["--help"], cwd=tmp_path, env=env)
+    assert r.returncode == 0 and "Jobs (job=NAME):" in r.stdout, r.stdout + r.stderr
+
+
+HELP_ENTRY_POINTS = {
+    "python -m coopuq.run": [sys.executable, "-m", "coopuq.run"],
+    # what the `coopuq` console script runs: coopuq.run:main
+    "coopuq": [
+        sys.executable,
+        "-c",
+        "import sys; sys.argv[0] = 'coopuq'; from coopuq.run import main; main()",
+    ],
+}
+
+
+@pytest.mark.parametrize("entry", sorted(HELP_ENTRY_POINTS))
+def test_help_lists_the_jobs_and_groups(tmp_path, entry):
+    r = subprocess.run(
+        [*HELP_ENTRY_POINTS[entry], "--help"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 0, r.stderr
+    jobs = r.stdout.split("Jobs (job=NAME):")[1].split("Main config groups")[0]
+    assert [ln.split()[0] for ln in jobs.splitlines() if ln.startswith("  ") and ln[2] != " "] == [
+        "predict",
+        "episodes",
+    ]
+    groups = r.stdout.split("Main config groups (GROUP=OPTION):")[1].split("\n\n")[0]
+    for group in ("scale", "fusion", "scenario", "experiment"):
+        assert f"\n  {group} " in groups, group
+    assert "fusion: early, late, middle, none" in r.stdout  # the options, from conf/ itself
+    assert "== Config ==" not in r.stdout and "cache_dir: runs/cache" not in r.stdout
+    assert not list(tmp_path.iterdir())  # --help runs nothing and writes nothing
 
 
 # --- the prediction job end to end at smoke scale, with the smallest sizes ----------------

@@ -1,0 +1,39 @@
+# `coopuq --help` (and `python -m coopuq.run --help`): the jobs and the main config groups,
+# instead of Hydra's default dump of the whole config. Selected in config.yaml's defaults.
+app_name: coopuq
+header: |-
+  coopuq: cooperative, uncertainty-aware multi-robot social navigation (CoopUQ).
+
+  Usage: coopuq [-m] [job=NAME] [GROUP=OPTION ...] [KEY=VALUE ...]
+  (`python -m coopuq.run` takes the same arguments; -m sweeps comma-separated values)
+footer: |-
+  Examples:
+    coopuq -m fusion=early,late,none scale=smoke          the Table I sweep in under a minute
+    coopuq fusion=early fusion.aggregates=[uncertainty]   CoopUQ's predictor
+    coopuq job=episodes scenario=dense_crowd              NavMesh episodes in a dense crowd
+    coopuq --cfg job [overrides]     the composed config: every key you can override
+    coopuq --hydra-help              Hydra's own options (launchers, sweepers, logging)
+
+  Outputs: runs/<date>/<time>/ (one job), runs/multirun/<date>/<time>/ (a sweep);
+  datasets and checkpoints are cached in cache_dir (runs/cache), keyed by their config.
+  More: README.md, docs/conventions.md.
+template: |-
+  ${hydra.help.header}
+
+  Jobs (job=NAME):
+    predict    (default) Table I for one fusion mode: dataset (cached) -> predictor training
+               (cached) -> evaluation -> metrics.json; a sweep over fusion writes table1.{md,csv,tex}
+    episodes   simulate `scenario` episodes with the NavMesh policy, render the first, print
+               every robot's events and the navigation statistics (SR, CR, TR, NT, PL, AA)
+
+  Main config groups (GROUP=OPTION):
+    scale      sizes of everything: smoke (seconds), demo (default, minutes), cpu, paper
+    fusion     the predictor's cooperation: none, early (default), late, middle
+    scenario   the simulated world of job=episodes: test (default), train, unseen_layouts, ...
+    experiment a whole run: table1 (the fusion sweep over the paper's three test seeds)
+    data       the predictor dataset: its scenario, collection and window (tau, h) options
+
+  Every group and its options:
+  $APP_CONFIG_GROUPS
+
+  ${hydra.help.footer}
