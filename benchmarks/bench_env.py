@@ -1,8 +1,11 @@
 """Environment steps per second on one core, and memory over a long run.
 
-The issue's setting: the `test` scenario with 3 robots, 10 pedestrians and 720 beams per scan,
+The setting measured: the `test` scenario with 3 robots, 10 pedestrians and 720 beams per scan,
 random actions. Episodes that end are reset, and resets are counted in the time (they build a
-crowd and plan ten paths), so the figure is what a rollout loop sees. Run:
+crowd and plan ten paths), so the figure is what a rollout loop sees. For scale, the last line
+recalls the rates of two other crowd-navigation simulators, recorded when this one was specified
+(not measured by this script): CrowdNav with 1 robot, 10 humans and no LiDAR, and IR-SIM with
+3 LiDAR robots. Run:
 
     python benchmarks/bench_env.py [--steps 10000]
 """
@@ -80,7 +83,8 @@ def main() -> None:
     print(f"  RSS MiB over the run          {' '.join(f'{m:.1f}' for m in mem)}")
     print(f"  RSS growth over the run       {mem[-1] - mem[0]:+.1f} MiB")
     print(
-        "  for scale (issue 2): CrowdNav 1,154 steps/s (1 robot, 10 humans, no LiDAR); "
+        "  other simulators, for scale (recorded when this one was specified, not measured "
+        "here): CrowdNav 1,154 steps/s (1 robot, 10 humans, no LiDAR); "
         "IR-SIM 16 steps/s (3 LiDAR robots)"
     )
 
