@@ -34,6 +34,7 @@ def test_main_job_renders_and_reports(tmp_path):
     r = run(["job=episodes", "scale=smoke", "seed=4", f"hydra.run.dir={out}"], cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert "episode 0: events" in r.stdout and "SR" in r.stdout
+    assert "SR success" in r.stdout and "AA mean acceleration (m/s^2)" in r.stdout
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["scenario"] == "test" and metrics["episodes"] == 1
     assert 0.0 <= metrics["SR"] <= 1.0
@@ -41,6 +42,19 @@ def test_main_job_renders_and_reports(tmp_path):
     assert rates == pytest.approx(1.0)  # every robot ends in exactly one way
     assert (out / "episode_000.gif").stat().st_size > 1000
     assert (out / ".hydra" / "config.yaml").is_file()
+
+
+def test_summary_legend_explains_every_column():
+    from coopuq.jobs.episodes import _format_summary
+
+    keys = ["SR", "CR_obs", "CR_npc", "CR_robot", "TR", "NT", "PL", "AA", "AA_authors"]
+    stats = {"episodes": 2, "robots": 6, **{k: 0.5 for k in keys}}
+    counts, head, row, legend = _format_summary(stats).splitlines()
+    assert counts == "2 episodes, 6 robots"
+    assert head.replace("|", " ").split() == keys and row.split(" | ")[0].strip() == "0.500"
+    explained = {k for k in keys if f"{k} " in legend}
+    assert explained == set(keys), set(keys) - explained
+    assert "(s)" in legend and "(m)" in legend and "(m/s^2)" in legend
 
 
 def test_same_seed_same_metrics(tmp_path):
@@ -92,6 +106,7 @@ def test_wheel_ships_the_configs(tmp_path):
     (wheel,) = wheel_dir.glob("coopuq-*.whl")
     names = zipfile.ZipFile(wheel).namelist()
     assert "coopuq/conf/config.yaml" in names and "coopuq/conf/scenario/test.yaml" in names
+    assert "coopuq/conf/hydra/help/coopuq.yaml" in names
     target = tmp_path / "site"
     subprocess.run(
         [
@@ -121,6 +136,42 @@ def test_wheel_ships_the_configs(tmp_path):
     r = run(["--cfg", "job"], cwd=tmp_path, env=env)
     assert r.returncode == 0, r.stderr
     assert "num_pedestrians" in r.stdout
+    r = run(["--help"], cwd=tmp_path, env=env)
+    assert r.returncode == 0 and "Jobs (job=NAME):" in r.stdout, r.stdout + r.stderr
+
+
+HELP_ENTRY_POINTS = {
+    "python -m coopuq.run": [sys.executable, "-m", "coopuq.run"],
+    # what the `coopuq` console script runs: coopuq.run:main
+    "coopuq": [
+        sys.executable,
+        "-c",
+        "import sys; sys.argv[0] = 'coopuq'; from coopuq.run import main; main()",
+    ],
+}
+
+
+@pytest.mark.parametrize("entry", sorted(HELP_ENTRY_POINTS))
+def test_help_lists_the_jobs_and_groups(tmp_path, entry):
+    r = subprocess.run(
+        [*HELP_ENTRY_POINTS[entry], "--help"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 0, r.stderr
+    jobs = r.stdout.split("Jobs (job=NAME):")[1].split("Main config groups")[0]
+    assert [ln.split()[0] for ln in jobs.splitlines() if ln.startswith("  ") and ln[2] != " "] == [
+        "predict",
+        "episodes",
+    ]
+    groups = r.stdout.split("Main config groups (GROUP=OPTION):")[1].split("\n\n")[0]
+    for group in ("scale", "fusion", "scenario", "experiment"):
+        assert f"\n  {group} " in groups, group
+    assert "fusion: early, late, middle, none" in r.stdout  # the options, from conf/ itself
+    assert "== Config ==" not in r.stdout and "cache_dir: runs/cache" not in r.stdout
+    assert not list(tmp_path.iterdir())  # --help runs nothing and writes nothing
 
 
 # --- the prediction job end to end at smoke scale, with the smallest sizes ----------------
