@@ -8,8 +8,8 @@ import pytest
 
 from coopuq.metrics import robot_outcomes, summarize
 from coopuq.metrics.navigation import average_acceleration, speed_change_sum_authors
-from coopuq.rl.reward import COLLISION_OBSTACLE, GOAL, TIMEOUT
 from coopuq.sim.episode import EpisodeRecord
+from coopuq.sim.events import COLLISION_OBSTACLE, GOAL, TIMEOUT
 
 DT = 0.2
 

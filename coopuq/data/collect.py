@@ -73,7 +73,7 @@ class Collector:
         w = self.env.world
         for i in np.flatnonzero(w.time >= self.segment_end):
             self._new_segment(i, w.time)
-        for i in np.flatnonzero(w.distances_to_goal() < 0.5):
+        for i in np.flatnonzero(w.distances_to_goal() < self.env.config.goal_radius):
             self._new_goal(i)
         seek = self.nav(self.env)
         out = np.zeros((len(self.explore), 2))

@@ -11,14 +11,14 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from coopuq.rl.reward import (
+from coopuq.sim.episode import EpisodeRecord
+from coopuq.sim.events import (
     COLLISION_HUMAN,
     COLLISION_OBSTACLE,
     COLLISION_ROBOT,
     GOAL,
     TIMEOUT,
 )
-from coopuq.sim.episode import EpisodeRecord
 
 
 def moving_velocities(ep: EpisodeRecord, i: int) -> np.ndarray:

@@ -13,8 +13,8 @@ Observations are read-only views (the scans are the world's own). Action: desire
 direction is kept, however large). NaN, inf, complex, bool, text and wrong shapes are refused with
 a ValueError naming the agent, before anything moves. `infos[agent]["event"]` is goal,
 collision_obstacle, collision_human, collision_robot, timeout, or None while running. A robot is
-done at its goal (< 0.5 m) or at a collision and then leaves the world; every robot still running
-is truncated at `max_steps` (40 s).
+done at its goal (closer than `goal_radius`, 0.5 m) or at a collision and then leaves the world;
+every robot still running is truncated at `max_steps` (40 s).
 """
 
 from __future__ import annotations
@@ -28,9 +28,10 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from coopuq.geometry import relative_pose
-from coopuq.rl.reward import TIMEOUT, step_reward
 from coopuq.sim.checks import describe, is_count
+from coopuq.sim.events import TIMEOUT
 from coopuq.sim.navigation import NavGraph
+from coopuq.sim.reward import step_reward
 from coopuq.sim.robots import validate_actions
 from coopuq.sim.scenarios import EnvConfig, sample_scene
 from coopuq.sim.scene import Scene, as_scene, robot_names

@@ -15,7 +15,6 @@ from pathlib import Path
 import numpy as np
 
 from coopuq.paths import config_dir
-from coopuq.rl.reward import RewardConfig
 from coopuq.sim.checks import is_count, real_number
 from coopuq.sim.layouts import (
     AUTHORS_ARENAS,
@@ -27,6 +26,7 @@ from coopuq.sim.layouts import (
     training_layout,
 )
 from coopuq.sim.navigation import NavGraph
+from coopuq.sim.reward import RewardConfig
 from coopuq.sim.robots import RobotConfig
 from coopuq.sim.scene import PedestrianSpec, Scene, validate_scene
 from coopuq.sim.yaml_file import read_yaml

@@ -16,7 +16,7 @@ import numpy as np
 import pymunk
 import pymunk.batch as batch
 
-from coopuq.rl.reward import COLLISION_HUMAN, COLLISION_OBSTACLE, COLLISION_ROBOT, COLLISIONS, GOAL
+from coopuq.sim.events import COLLISION_HUMAN, COLLISION_OBSTACLE, COLLISION_ROBOT, COLLISIONS, GOAL
 from coopuq.sim.lidar import beam_angles, polygon_segments, raycast, rectangle_segments
 from coopuq.sim.navigation import NavGraph
 from coopuq.sim.pedestrians import Crowd

@@ -4,26 +4,21 @@ Sign convention: the paper prints Δd = d_target^{t+1} − d_target^t, which wou
 away from the goal. We use the intended progress term Δd = d^t − d^{t+1}, the *decrease* in
 distance to the goal, so approaching the goal earns 5·Δd > 0.
 
-When a terminal event and the goal coincide in one step, the collision wins (safety first), and
-between collisions the most severe one: human, then robot, then obstacle.
+The goal term is paid on the `goal` event, which the world raises within
+`EnvConfig.goal_radius` (D_goal) of the goal: the radius is the scenario's, defined once there.
+Which event wins when several coincide is fixed in `coopuq.sim.events`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-GOAL = "goal"
-COLLISION_OBSTACLE = "collision_obstacle"
-COLLISION_HUMAN = "collision_human"
-COLLISION_ROBOT = "collision_robot"
-TIMEOUT = "timeout"
-EVENTS = (GOAL, COLLISION_OBSTACLE, COLLISION_HUMAN, COLLISION_ROBOT, TIMEOUT)
-COLLISIONS = (COLLISION_HUMAN, COLLISION_ROBOT, COLLISION_OBSTACLE)  # most severe first
+from coopuq.sim.events import COLLISION_HUMAN, COLLISION_OBSTACLE, COLLISION_ROBOT, GOAL
 
 
 @dataclass(frozen=True)
 class RewardConfig:
-    """Constants of eq. 13–14 (paper values)."""
+    """Constants of eq. 13–14 (paper values); D_goal is `EnvConfig.goal_radius`."""
 
     goal: float = 10.0
     collision_obstacle: float = -10.0
@@ -31,7 +26,6 @@ class RewardConfig:
     collision_human: float = -20.0
     progress_scale: float = 5.0  # f
     time_penalty: float = -0.1  # r_time
-    goal_radius: float = 0.5  # D_goal, metres
 
 
 def progress_reward(dist_before: float, dist_after: float, cfg: RewardConfig) -> float:
