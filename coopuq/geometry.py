@@ -1,12 +1,18 @@
-"""Poses, frames and the Γ transform (eq. 4).
+"""Poses, frames and the Γ transform (eq. 4); the polygon helpers, in one place.
 
 A pose is (x, y, θ) in the world frame: metres and radians, θ counter-clockwise from +x.
-A pose's frame has x forward along θ and y to the left.
+A pose's frame has x forward along θ and y to the left. Polygons are (K, 2) float arrays of
+vertices; unless a helper says otherwise they are convex with counter-clockwise vertices.
+Everything here is numpy only, so the tests can check it against shapely independently.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+_EPS = 1e-9
 
 
 def wrap_angle(theta: np.ndarray | float) -> np.ndarray | float:
@@ -69,3 +75,143 @@ def point_segment_distance(points: np.ndarray, segments: np.ndarray) -> np.ndarr
     t = np.sum((p - a) * ab, axis=-1) / np.maximum(np.sum(ab * ab, axis=-1), 1e-18)
     closest = a + np.clip(t, 0.0, 1.0)[..., None] * ab
     return np.linalg.norm(p - closest, axis=-1)
+
+
+# --------------------------------------------------------------------------- polygons
+
+
+def signed_area(poly: np.ndarray) -> float:
+    """Shoelace area of a (K, 2) polygon: positive when its vertices run counter-clockwise."""
+    v = np.asarray(poly, dtype=np.float64)
+    v = v - v.mean(axis=0)  # centring keeps the products small for far-away polygons
+    w = np.roll(v, -1, axis=0)
+    return 0.5 * float(np.sum(v[:, 0] * w[:, 1] - w[:, 0] * v[:, 1]))
+
+
+def polygon_perimeter(poly: np.ndarray) -> float:
+    """Sum of the edge lengths of a closed (K, 2) polygon."""
+    return float(np.linalg.norm(np.roll(poly, -1, axis=0) - poly, axis=1).sum())
+
+
+def polygon_diameter(poly: np.ndarray) -> float:
+    """Largest distance between two vertices of a (K, 2) polygon."""
+    return float(np.linalg.norm(poly[:, None, :] - poly[None, :, :], axis=-1).max())
+
+
+def polygon_edges(poly: np.ndarray) -> np.ndarray:
+    """Edges of a closed (K, 2) polygon as (K, 2, 2) segments: edge k runs v_k -> v_{k+1}."""
+    return np.stack([poly, np.roll(poly, -1, axis=0)], axis=1)
+
+
+def _edge_turns(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Edges e_k = v_{k+1} − v_k, the next edges e_{k+1}, and their (K,) cross and dot products."""
+    e = np.roll(poly, -1, axis=0) - poly
+    e_next = np.roll(e, -1, axis=0)
+    cross = e[:, 0] * e_next[:, 1] - e[:, 1] * e_next[:, 0]
+    return e, e_next, cross, np.einsum("ij,ij->i", e, e_next)
+
+
+def turn_angles(poly: np.ndarray) -> np.ndarray:
+    """(K,) signed direction change from edge k to edge k+1 (at vertex k+1), in radians."""
+    _, _, cross, dot = _edge_turns(poly)
+    return np.arctan2(cross, dot)
+
+
+def is_convex_ccw(poly: np.ndarray, tol: float = _EPS) -> bool:
+    """True if the (K, 2) polygon, K >= 3, turns strictly left at every vertex (convex, CCW)."""
+    if poly.ndim != 2 or poly.shape[0] < 3 or poly.shape[1] != 2:
+        return False
+    turns = turn_angles(poly)
+    # Strict left turns alone admit star polygons that wind twice; the total turn rules them out.
+    return bool(np.all(turns > tol) and abs(turns.sum() - 2.0 * np.pi) < 1e-6)
+
+
+def ensure_ccw(vertices: np.ndarray) -> np.ndarray:
+    """(K, 2) float64 copy of a polygon with counter-clockwise vertices."""
+    v = np.array(vertices, dtype=np.float64)
+    return v[::-1].copy() if signed_area(v) < 0 else v
+
+
+def _drop_repeats(v: np.ndarray, tol: float) -> np.ndarray:
+    """(K', 2): a closed polygon without consecutive (cyclic) repeated vertices."""
+    step = np.hypot(*(np.roll(v, -1, axis=0) - v).T)
+    return v[step > tol]
+
+
+def is_convex_polygon(vertices: np.ndarray, tol: float = 1e-9) -> bool:
+    """Whether a (K, 2) polygon, of either orientation, is strictly convex and simple.
+
+    Repeated consecutive vertices (a closing copy of the first one, say) are ignored; at least 3
+    distinct vertices must remain, every turn must have the same sign with |sin(turn)| > tol (so
+    collinear vertices fail), and the turns must add up to one full revolution (a pentagram does
+    not).
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    if v.ndim != 2 or v.shape[1] != 2 or len(v) < 3 or not np.isfinite(v).all():
+        return False
+    scale = float(np.ptp(v, axis=0).max())
+    v = _drop_repeats(v, tol * scale)
+    if len(v) < 3 or scale == 0.0:
+        return False
+    e, f, cross, dot = _edge_turns(v)
+    sine = cross / (np.hypot(*e.T) * np.hypot(*f.T))
+    if not ((sine > tol).all() or (sine < -tol).all()):
+        return False
+    return abs(abs(float(np.sum(np.arctan2(cross, dot)))) - 2.0 * math.pi) < 1e-6
+
+
+def convex_hull(points: np.ndarray, tol: float = _EPS) -> np.ndarray:
+    """Convex hull of (N, 2) points (Andrew's monotone chain): CCW, lexicographically first
+    vertex first; a vertex whose left turn (cross product of its two edges) is <= `tol` is
+    dropped as collinear."""
+    pts = np.unique(np.asarray(points, dtype=np.float64), axis=0)
+    if len(pts) < 3:
+        return pts
+
+    def chain(seq: np.ndarray) -> list[np.ndarray]:
+        out: list[np.ndarray] = []
+        for p in seq:
+            while len(out) >= 2:
+                a, b = out[-2], out[-1]
+                if (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0]) > tol:
+                    break
+                out.pop()
+            out.append(p)
+        return out
+
+    lower, upper = chain(pts), chain(pts[::-1])
+    return np.array(lower[:-1] + upper[:-1], dtype=np.float64)
+
+
+def points_in_convex(points: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    """(N,) bool: which (N, 2) points lie inside or on a convex CCW (K, 2) polygon."""
+    e = np.roll(poly, -1, axis=0) - poly
+    rel = points[:, None, :] - poly[None, :, :]
+    cross = e[None, :, 0] * rel[..., 1] - e[None, :, 1] * rel[..., 0]
+    return np.all(cross >= -_EPS, axis=1)
+
+
+def convex_polygons_intersect(a: np.ndarray, b: np.ndarray) -> bool:
+    """Separating-axis test for two convex polygons (touching counts as intersecting)."""
+    for poly in (a, b):
+        e = np.roll(poly, -1, axis=0) - poly
+        normals = np.stack([-e[:, 1], e[:, 0]], axis=1)
+        pa, pb = a @ normals.T, b @ normals.T
+        if np.any((pa.max(axis=0) < pb.min(axis=0)) | (pb.max(axis=0) < pa.min(axis=0))):
+            return False
+    return True
+
+
+def convex_polygon_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """Minimum distance between two convex polygons; 0 when they intersect."""
+    if convex_polygons_intersect(a, b):
+        return 0.0
+    # Disjoint convex polygons are closest at a vertex of one and an edge of the other.
+    d_ab = point_segment_distance(a, polygon_edges(b)).min()
+    d_ba = point_segment_distance(b, polygon_edges(a)).min()
+    return float(min(d_ab, d_ba))
+
+
+def inflated_area(poly: np.ndarray, radius: float) -> float:
+    """Area of a convex polygon grown by a disk (Steiner: A + P r + pi r^2)."""
+    return abs(signed_area(poly)) + polygon_perimeter(poly) * radius + np.pi * radius**2

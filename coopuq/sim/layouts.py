@@ -6,7 +6,8 @@ randomly placing convex polygons to represent non-navigable regions"). The train
 hand-designed and mostly axis-aligned; `generate_layout` draws the out-of-distribution arenas
 ("unseen environments with different obstacle shapes and orientations").
 
-Everything here is numpy only, so the tests can check it against shapely independently.
+Everything here is numpy only (the polygon helpers are in `coopuq.geometry`), so the tests can
+check it against shapely independently.
 """
 
 from __future__ import annotations
@@ -16,114 +17,18 @@ from typing import Any
 
 import numpy as np
 
-_EPS = 1e-9
-
-
-# --------------------------------------------------------------------------- polygon helpers
-
-
-def signed_area(poly: np.ndarray) -> float:
-    """Shoelace area of a (K, 2) polygon: positive when its vertices run counter-clockwise."""
-    x, y = poly[:, 0], poly[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
-
-
-def polygon_perimeter(poly: np.ndarray) -> float:
-    """Sum of the edge lengths of a closed (K, 2) polygon."""
-    return float(np.linalg.norm(np.roll(poly, -1, axis=0) - poly, axis=1).sum())
-
-
-def polygon_diameter(poly: np.ndarray) -> float:
-    """Largest distance between two vertices of a (K, 2) polygon."""
-    return float(np.linalg.norm(poly[:, None, :] - poly[None, :, :], axis=-1).max())
-
-
-def polygon_edges(poly: np.ndarray) -> np.ndarray:
-    """Edges of a closed (K, 2) polygon as (K, 2, 2) segments: edge k runs v_k -> v_{k+1}."""
-    return np.stack([poly, np.roll(poly, -1, axis=0)], axis=1)
-
-
-def turn_angles(poly: np.ndarray) -> np.ndarray:
-    """(K,) signed direction change from edge k to edge k+1 (at vertex k+1), in radians."""
-    e = np.roll(poly, -1, axis=0) - poly
-    e_next = np.roll(e, -1, axis=0)
-    cross = e[:, 0] * e_next[:, 1] - e[:, 1] * e_next[:, 0]
-    return np.arctan2(cross, np.einsum("ij,ij->i", e, e_next))
-
-
-def is_convex_ccw(poly: np.ndarray, tol: float = _EPS) -> bool:
-    """True if the (K, 2) polygon, K >= 3, turns strictly left at every vertex (convex, CCW)."""
-    if poly.ndim != 2 or poly.shape[0] < 3 or poly.shape[1] != 2:
-        return False
-    turns = turn_angles(poly)
-    # Strict left turns alone admit star polygons that wind twice; the total turn rules them out.
-    return bool(np.all(turns > tol) and abs(turns.sum() - 2.0 * np.pi) < 1e-6)
-
-
-def convex_hull(points: np.ndarray) -> np.ndarray:
-    """Convex hull of (N, 2) points (Andrew's monotone chain): CCW, no collinear vertices."""
-    pts = np.unique(np.asarray(points, dtype=np.float64), axis=0)
-    if len(pts) < 3:
-        return pts
-
-    def chain(seq: np.ndarray) -> list[np.ndarray]:
-        out: list[np.ndarray] = []
-        for p in seq:
-            while len(out) >= 2:
-                a, b = out[-2], out[-1]
-                if (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0]) > _EPS:
-                    break
-                out.pop()
-            out.append(p)
-        return out
-
-    lower, upper = chain(pts), chain(pts[::-1])
-    return np.array(lower[:-1] + upper[:-1], dtype=np.float64)
-
-
-def point_segment_distances(points: np.ndarray, segments: np.ndarray) -> np.ndarray:
-    """Euclidean distance from each of (N, 2) points to each of (M, 2, 2) segments -> (N, M)."""
-    a, b = segments[None, :, 0, :], segments[None, :, 1, :]
-    p = points[:, None, :]
-    ab = b - a
-    denom = np.maximum(np.einsum("nmi,nmi->nm", ab, ab), _EPS)
-    t = np.clip(np.einsum("nmi,nmi->nm", p - a, ab) / denom, 0.0, 1.0)
-    return np.linalg.norm(p - (a + t[..., None] * ab), axis=-1)
-
-
-def points_in_convex(points: np.ndarray, poly: np.ndarray) -> np.ndarray:
-    """(N,) bool: which (N, 2) points lie inside or on a convex CCW (K, 2) polygon."""
-    e = np.roll(poly, -1, axis=0) - poly
-    rel = points[:, None, :] - poly[None, :, :]
-    cross = e[None, :, 0] * rel[..., 1] - e[None, :, 1] * rel[..., 0]
-    return np.all(cross >= -_EPS, axis=1)
-
-
-def convex_polygons_intersect(a: np.ndarray, b: np.ndarray) -> bool:
-    """Separating-axis test for two convex polygons (touching counts as intersecting)."""
-    for poly in (a, b):
-        e = np.roll(poly, -1, axis=0) - poly
-        normals = np.stack([-e[:, 1], e[:, 0]], axis=1)
-        pa, pb = a @ normals.T, b @ normals.T
-        if np.any((pa.max(axis=0) < pb.min(axis=0)) | (pb.max(axis=0) < pa.min(axis=0))):
-            return False
-    return True
-
-
-def convex_polygon_distance(a: np.ndarray, b: np.ndarray) -> float:
-    """Minimum distance between two convex polygons; 0 when they intersect."""
-    if convex_polygons_intersect(a, b):
-        return 0.0
-    # Disjoint convex polygons are closest at a vertex of one and an edge of the other.
-    d_ab = point_segment_distances(a, polygon_edges(b)).min()
-    d_ba = point_segment_distances(b, polygon_edges(a)).min()
-    return float(min(d_ab, d_ba))
-
-
-def inflated_area(poly: np.ndarray, radius: float) -> float:
-    """Area of a convex polygon grown by a disk (Steiner: A + P r + pi r^2)."""
-    return abs(signed_area(poly)) + polygon_perimeter(poly) * radius + np.pi * radius**2
-
+from coopuq.geometry import (
+    convex_hull,
+    convex_polygon_distance,
+    inflated_area,
+    is_convex_ccw,
+    point_segment_distance,
+    points_in_convex,
+    polygon_diameter,
+    polygon_edges,
+    signed_area,
+    turn_angles,
+)
 
 # --------------------------------------------------------------------------- the layout
 
@@ -229,7 +134,7 @@ def point_clearance(layout: Layout, points: np.ndarray) -> np.ndarray:
     test for a disk of radius r fitting in free space.
     """
     pts = np.atleast_2d(np.asarray(points, dtype=np.float64))
-    d = point_segment_distances(pts, layout_segments(layout)).min(axis=1)
+    d = point_segment_distance(pts, layout_segments(layout)).min(axis=1)
     outside = (
         (pts[:, 0] < 0.0)
         | (pts[:, 0] > layout.width)

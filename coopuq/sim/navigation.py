@@ -22,73 +22,12 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import shortest_path as _all_pairs_shortest_path
 
+# ensure_ccw, is_convex_polygon and polygon_signed_area are the geometry helpers, named here too
+from coopuq.geometry import convex_hull, ensure_ccw, is_convex_polygon  # noqa: F401
+from coopuq.geometry import signed_area as polygon_signed_area  # noqa: F401
+
 NODE_OFFSET = 1e-7  # m: nodes sit this far outside their inflated polygon's edges
 TOL = 1e-9  # m: penetrations up to this depth count as touching
-
-
-def polygon_signed_area(vertices: np.ndarray) -> float:
-    """Shoelace area of a (K, 2) polygon: > 0 for counter-clockwise vertices."""
-    v = np.asarray(vertices, dtype=np.float64)
-    v = v - v.mean(axis=0)  # centring keeps the products small for far-away polygons
-    w = np.roll(v, -1, axis=0)
-    return 0.5 * float(np.sum(v[:, 0] * w[:, 1] - w[:, 0] * v[:, 1]))
-
-
-def ensure_ccw(vertices: np.ndarray) -> np.ndarray:
-    """(K, 2) float64 copy of a polygon with counter-clockwise vertices."""
-    v = np.array(vertices, dtype=np.float64)
-    return v[::-1].copy() if polygon_signed_area(v) < 0 else v
-
-
-def _drop_repeats(v: np.ndarray, tol: float) -> np.ndarray:
-    """(K', 2): a closed polygon without consecutive (cyclic) repeated vertices."""
-    step = np.hypot(*(np.roll(v, -1, axis=0) - v).T)
-    return v[step > tol]
-
-
-def is_convex_polygon(vertices: np.ndarray, tol: float = 1e-9) -> bool:
-    """Whether a (K, 2) polygon, of either orientation, is strictly convex and simple.
-
-    Repeated consecutive vertices (a closing copy of the first one, say) are ignored; at least 3
-    distinct vertices must remain, every turn must have the same sign with |sin(turn)| > tol (so
-    collinear vertices fail), and the turns must add up to one full revolution (a pentagram does
-    not).
-    """
-    v = np.asarray(vertices, dtype=np.float64)
-    if v.ndim != 2 or v.shape[1] != 2 or len(v) < 3 or not np.isfinite(v).all():
-        return False
-    scale = float(np.ptp(v, axis=0).max())
-    v = _drop_repeats(v, tol * scale)
-    if len(v) < 3 or scale == 0.0:
-        return False
-    e = np.roll(v, -1, axis=0) - v
-    f = np.roll(e, -1, axis=0)
-    cross = e[:, 0] * f[:, 1] - e[:, 1] * f[:, 0]
-    dot = np.sum(e * f, axis=1)
-    sine = cross / (np.hypot(*e.T) * np.hypot(*f.T))
-    if not ((sine > tol).all() or (sine < -tol).all()):
-        return False
-    return abs(abs(float(np.sum(np.arctan2(cross, dot)))) - 2.0 * math.pi) < 1e-6
-
-
-def _convex_hull(points: np.ndarray) -> np.ndarray:
-    """(H, 2) counter-clockwise convex hull of (K, 2) points, collinear points removed."""
-    pts = np.unique(np.asarray(points, dtype=np.float64), axis=0)  # lexicographic order
-    if len(pts) < 3:
-        return pts
-
-    def chain(seq: np.ndarray) -> list[np.ndarray]:
-        out: list[np.ndarray] = []
-        for p in seq:
-            while len(out) >= 2:
-                a, b = out[-1] - out[-2], p - out[-2]
-                if a[0] * b[1] - a[1] * b[0] > 0:
-                    break
-                out.pop()
-            out.append(p)
-        return out[:-1]
-
-    return np.array(chain(pts) + chain(pts[::-1]))
 
 
 def _outward_normals(ccw: np.ndarray) -> np.ndarray:
@@ -109,7 +48,7 @@ def inflate_convex_polygon(
     """
     if radius < 0 or arc_segments < 3:
         raise ValueError(f"need radius >= 0 and arc_segments >= 3, got {radius}, {arc_segments}")
-    hull = _convex_hull(vertices)
+    hull = convex_hull(vertices, tol=0.0)
     if len(hull) < 3:
         raise ValueError(f"degenerate polygon: {np.asarray(vertices).tolist()}")
     if radius == 0:
