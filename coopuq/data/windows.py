@@ -29,6 +29,7 @@ from numba import njit
 from coopuq.data.index import load_index
 from coopuq.data.schema import LABELS_SCANS, LABELS_WORLD, EpisodeData
 from coopuq.data.shards import ShardReader
+from coopuq.geometry import relative_pose
 from coopuq.ground_truth import GroundTruthRasterizer
 
 FUSION_MODES = ("none", "early", "late", "middle")
@@ -84,20 +85,6 @@ def _splat(grid, frame, ranges, cos_a, sin_a, max_range, phi, ox, oy, mx, my, mr
         row = int(np.floor(y / res)) + half
         if 0 <= row < size and 0 <= col < size:
             grid[frame, row, col] = 1.0
-
-
-def _pose_in(src: np.ndarray, ref: np.ndarray) -> np.ndarray:
-    """The pose `src` (3,) as (x, y, θ) in the frame of `ref` (3,)."""
-    phi, x, y = _relative(src, ref)
-    return np.array([x, y, phi])
-
-
-def _relative(src: np.ndarray, ref: np.ndarray) -> tuple[float, float, float]:
-    """(φ, ox, oy): the pose `src` (3,) seen from the frame of `ref` (3,)."""
-    c, s = np.cos(ref[2]), np.sin(ref[2])
-    dx, dy = src[0] - ref[0], src[1] - ref[1]
-    phi = (src[2] - ref[2] + np.pi) % (2 * np.pi) - np.pi
-    return phi, c * dx + s * dy, -s * dx + c * dy
 
 
 class WindowDataset(torch.utils.data.Dataset):
@@ -193,6 +180,7 @@ class WindowDataset(torch.utils.data.Dataset):
         t_ref = int(ref[0])
         ref_pose = ep.poses[t_ref, ref[1]]
         mr2 = (ep.robot_radius + c.resolution) ** 2 if mask_robot is not None else -1.0
+        scans = []  # (frame, robot, step, pose as sent) of each scan, in the order noise is drawn
         for f in range(c.past):
             s = t_ref - c.past + 1 + f
             for robot, lag in sources:
@@ -202,26 +190,34 @@ class WindowDataset(torch.utils.data.Dataset):
                 pose = ep.poses[ts, robot]
                 if lag or robot != ref[1]:
                     pose = self._noisy(pose, rng)
-                phi, ox, oy = _relative(pose, ref_pose)
-                mx = my = 0.0
-                if mask_robot is not None and robot != mask_robot:
-                    _, mx, my = _relative(ep.poses[ts, mask_robot], ref_pose)
-                _splat(
-                    grid,
-                    f,
-                    ep.scans[ts, robot],
-                    cos_a,
-                    sin_a,
-                    max_range,
-                    phi,
-                    ox,
-                    oy,
-                    mx,
-                    my,
-                    mr2 if robot != mask_robot else -1.0,
-                    c.resolution,
-                    c.size,
-                )
+                scans.append((f, robot, ts, pose))
+        if not scans:
+            return grid
+        # one batched call per window: relative_pose costs ~30 µs a call, whatever its size
+        rel = relative_pose(np.array([pose for *_, pose in scans]), ref_pose)
+        if mask_robot is not None:
+            masked = relative_pose(ep.poses[[ts for _, _, ts, _ in scans], mask_robot], ref_pose)
+        for k, (f, robot, ts, _) in enumerate(scans):
+            ox, oy, phi = rel[k]
+            mx = my = 0.0
+            if mask_robot is not None and robot != mask_robot:
+                mx, my = masked[k, 0], masked[k, 1]
+            _splat(
+                grid,
+                f,
+                ep.scans[ts, robot],
+                cos_a,
+                sin_a,
+                max_range,
+                phi,
+                ox,
+                oy,
+                mx,
+                my,
+                mr2 if robot != mask_robot else -1.0,
+                c.resolution,
+                c.size,
+            )
         return grid
 
     def _labels(self, ep, gt, cos_a, sin_a, max_range, i: int, t: int) -> np.ndarray:
@@ -238,8 +234,9 @@ class WindowDataset(torch.utils.data.Dataset):
             poses = np.repeat(ep.poses[t, i][None], c.future, axis=0)
             return gt(poses, circles).astype(np.float32)
         out = np.zeros((c.future, c.size, c.size), np.float32)
+        rel = relative_pose(ep.poses[frames, i], ep.poses[t, i])
         for f, u in enumerate(frames):
-            phi, ox, oy = _relative(ep.poses[u, i], ep.poses[t, i])
+            ox, oy, phi = rel[f]
             _splat(
                 out,
                 f,
@@ -278,7 +275,7 @@ class WindowDataset(torch.utils.data.Dataset):
         t_sent = t - delay
         nbrs = self.neighbours(ep, i, t_sent) if c.fusion != "none" else []
         ref = ep.poses[t, i]
-        rel_past = np.array([_pose_in(ep.poses[u, i], ref) for u in range(t - c.past + 1, t + 1)])
+        rel_past = relative_pose(ep.poses[t - c.past + 1 : t + 1, i], ref)
         item = {
             "past": self._input(ep, cache, i, t, delay, rng),
             "future": self._labels(ep, gt, cos_a, sin_a, max_range, i, t),
@@ -296,7 +293,7 @@ class WindowDataset(torch.utils.data.Dataset):
                 n_past[slot] = self._input(ep, cache, j, t_sent, delay, rng)
             item["neighbor_past"] = n_past
         for slot, j in enumerate(nbrs):
-            n_pose[slot] = _pose_in(self._noisy(ep.poses[t_sent, j], rng), ref)
+            n_pose[slot] = relative_pose(self._noisy(ep.poses[t_sent, j], rng), ref)
             n_mask[slot] = 1.0
         item["neighbor_pose"], item["neighbor_mask"] = n_pose, n_mask
         return {key: torch.from_numpy(v) for key, v in item.items()}
