@@ -1,6 +1,6 @@
 """Closed-form, vectorised 2D LiDAR: rays against line segments and circles.
 
-Conventions (DESIGN.md): 360 degrees, 7 m range, B beams (default 720); beam k points at
+Conventions (docs/conventions.md): 360 degrees, 7 m range, B beams (default 720); beam k points at
 -pi + k * 2 pi / B in the robot frame; a beam that hits nothing within range returns the
 max range; ranges are float32. Geometry is computed in float64.
 
@@ -428,7 +428,7 @@ def scan(
 ) -> np.ndarray:
     """LiDAR scans from robot poses.
 
-    poses (R, 3) as x, y, theta; num_beams_or_angles an int B (DESIGN.md's beams) or robot-frame
+    poses (R, 3) as x, y, theta; num_beams_or_angles an int B (docs/conventions.md) or robot-frame
     beam angles (B,); segments (S, 2, 2); circles (C, 3). Beam k of robot r points at world
     angle theta_r + angle_k. Returns (R, B) float32 ranges, see raycast.
     """

@@ -28,7 +28,7 @@ from coopuq.sim.checks import describe, real_number
 
 @dataclass(frozen=True)
 class RobotConfig:
-    """Robot body and controller limits (DESIGN.md: radius 0.2 m, max speed 1.0 m/s)."""
+    """Robot body and controller limits (docs/conventions.md: radius 0.2 m, max speed 1.0 m/s)."""
 
     radius: float = 0.2
     max_speed: float = 1.0
