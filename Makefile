@@ -11,7 +11,7 @@ ARGS   ?=
 PY      = $(VENV)/bin/python
 STAMP   = $(VENV)/.coopuq-installed
 
-.PHONY: setup demo episode test test-all lint bench clean
+.PHONY: setup demo episode test test-all lint bench bench-calibration clean
 
 setup: $(STAMP)
 
@@ -48,6 +48,9 @@ bench: setup
 	$(PY) benchmarks/bench_ogm.py
 	$(PY) benchmarks/bench_data.py
 	$(PY) benchmarks/bench_predictor.py
+
+bench-calibration: setup  # the NavMesh row and stand-still hit rate per scenario (~25 min)
+	$(PY) benchmarks/bench_calibration.py --factors --factor-episodes 100
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache .ruff_cache dist build
