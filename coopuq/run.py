@@ -44,9 +44,9 @@ def build_episodes_job(data: dict):
 
 
 def build_predict_job(data: dict):
+    from coopuq import checks
     from coopuq.data.cli import dataset_config_from
     from coopuq.jobs.predict import PredictJob
-    from coopuq.lit import fields
     from coopuq.lit.evaluate import EvalConfig
     from coopuq.lit.train import TrainConfig
     from coopuq.models.sogmp import PredictorConfig
@@ -59,7 +59,7 @@ def build_predict_job(data: dict):
     predictor = getattr(PredictorConfig, preset)(past=past, future=future)
     train = _typed(TrainConfig, {**scale.get("train", {}), **data["train"]}, "train")
     evaluation = _typed(EvalConfig, {**scale.get("eval", {}), **data["eval"]}, "eval")
-    fields.integer("seed", data["seed"], minimum=0)
+    checks.integer("seed", data["seed"], minimum=0)
     return PredictJob(
         dataset=dataset_config_from(scale, data["data"], data["seed"]),
         predictor=predictor,

@@ -1,4 +1,4 @@
-"""The layering rule: the simulator imports only geometry/grid/io/paths and itself."""
+"""The layering rule: the simulator imports only geometry/grid/io/paths/checks and itself."""
 
 import ast
 from pathlib import Path

@@ -52,7 +52,6 @@ __all__ = [
     "plan",
     "shard_entry",
     "window_samples",
-    "write_json_atomic",
 ]
 
 SPLITS = {"train": 0, "test": 1}
@@ -165,11 +164,6 @@ def build_shard(task: ShardTask, cfg: DatasetConfig, out: Path) -> str:
     }
     path = write_shard(out / task.name, episodes, layout, attrs, owner=OWNER)
     return file_sha256(path)
-
-
-def write_json_atomic(path: Path, data: dict) -> None:
-    """index.json and build.json writes (kept for callers of this module's old helper)."""
-    _write_json_atomic(path, data)
 
 
 def _check_workers(workers) -> int:

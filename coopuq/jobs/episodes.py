@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from coopuq import checks
 from coopuq.baselines.navmesh import NavMeshPolicy
 from coopuq.io import write_json_atomic
-from coopuq.lit import fields
 from coopuq.metrics import robot_outcomes, summarize
 from coopuq.sim.env import CoopNavEnv
 from coopuq.sim.episode import EpisodeRecord, run_episode
@@ -30,9 +30,9 @@ class ScaleConfig:
     render_size: int = 480
 
     def __post_init__(self):
-        fields.integer("scale.episodes", self.episodes, minimum=1)
-        fields.integer("scale.max_steps", self.max_steps, minimum=1)
-        fields.integer("scale.render_size", self.render_size, minimum=MIN_RENDER_SIZE)
+        checks.integer("scale.episodes", self.episodes, minimum=1)
+        checks.integer("scale.max_steps", self.max_steps, minimum=1)
+        checks.integer("scale.render_size", self.render_size, minimum=MIN_RENDER_SIZE)
 
 
 @dataclass(frozen=True)
@@ -42,9 +42,9 @@ class RenderConfig:
     episodes: int = 1
 
     def __post_init__(self):
-        fields.flag("render.enabled", self.enabled)
-        fields.choice("render.format", self.format, FORMATS)
-        fields.integer("render.episodes", self.episodes, minimum=0)
+        checks.flag("render.enabled", self.enabled)
+        checks.choice("render.format", self.format, FORMATS)
+        checks.integer("render.episodes", self.episodes, minimum=0)
 
 
 @dataclass(frozen=True)
@@ -59,7 +59,7 @@ class EpisodesJob:
     def __post_init__(self):
         if self.policy not in POLICIES:
             raise ValueError(f"unknown policy {self.policy!r}; available: {sorted(POLICIES)}")
-        fields.integer("seed", self.seed, minimum=0)
+        checks.integer("seed", self.seed, minimum=0)
 
     @property
     def renders(self) -> bool:
@@ -145,7 +145,7 @@ def run(job: EpisodesJob) -> dict:
         "rendered": rendered,
         "per_robot": [robot_outcomes(ep) for ep in episodes],
     }
-    write_json_atomic(out / "metrics.json", fields.json_ready(metrics), owner="episodes")
+    write_json_atomic(out / "metrics.json", checks.json_ready(metrics), owner="episodes")
     for p in rendered:
         print(f"rendered {p}")
     print(f"metrics  {out / 'metrics.json'}")

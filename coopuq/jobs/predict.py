@@ -16,11 +16,11 @@ from pathlib import Path
 
 import torch
 
+from coopuq import checks
 from coopuq.data.build import DatasetConfig, build_dataset
 from coopuq.data.inspect import verify
 from coopuq.data.windows import WindowConfig
 from coopuq.io import write_json_atomic
-from coopuq.lit import fields
 from coopuq.lit.checkpoint import CHECKPOINT, load_predictor
 from coopuq.lit.evaluate import EvalConfig, evaluate_metrics, measure_bandwidth, measure_fps
 from coopuq.lit.train import TrainConfig, train_predictor
@@ -57,9 +57,9 @@ class PredictJob:
         for name, cls in (("train", TrainConfig), ("eval", EvalConfig)):
             if not isinstance(getattr(self, name), cls):
                 raise ValueError(f"{name} must be a {cls.__name__}")
-        fields.integer("seed", self.seed, minimum=0)
-        fields.integer("threads", self.threads, minimum=1)
-        fields.integer("data.workers", self.dataset_workers, minimum=1)
+        checks.integer("seed", self.seed, minimum=0)
+        checks.integer("threads", self.threads, minimum=1)
+        checks.integer("data.workers", self.dataset_workers, minimum=1)
         bad = [a for a in self.aggregates if a not in AGGREGATES[self.fusion]]
         if bad:
             raise ValueError(
@@ -161,7 +161,7 @@ def run(job: PredictJob) -> dict:
         "predictor": dataclasses.asdict(job.predictor),
         "elapsed_s": time.perf_counter() - t0,
     }
-    write_json_atomic(out / "metrics.json", fields.json_ready(metrics), owner="predict")
+    write_json_atomic(out / "metrics.json", checks.json_ready(metrics), owner="predict")
     print(f"metrics  {out / 'metrics.json'}")
     return metrics
 

@@ -16,9 +16,9 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from coopuq import checks
 from coopuq.comm import encode_features, encode_forecast, encode_scan
 from coopuq.data.windows import WindowConfig, WindowDataset
-from coopuq.lit import fields
 from coopuq.metrics import KEYS, ForecastMeter
 from coopuq.models.cooperative import CooperativePredictor
 
@@ -45,14 +45,14 @@ class EvalConfig:
             "fps_repeats",
             "bandwidth_steps",
         ):
-            fields.integer(f"eval.{name}", getattr(self, name), minimum=1)
-        fields.integer("eval.delay", self.delay, minimum=0)
+            checks.integer(f"eval.{name}", getattr(self, name), minimum=1)
+        checks.integer("eval.delay", self.delay, minimum=0)
         for name in ("pose_noise", "heading_noise"):
-            fields.number(f"eval.{name}", getattr(self, name))
+            checks.number(f"eval.{name}", getattr(self, name))
         if not isinstance(self.seeds, tuple) or not self.seeds:
             raise ValueError(f"eval.seeds must be a non-empty list of seeds, got {self.seeds!r}")
         for seed in self.seeds:
-            fields.integer("eval.seeds", seed, minimum=0)
+            checks.integer("eval.seeds", seed, minimum=0)
 
 
 def conditions(window: WindowConfig, cfg: EvalConfig) -> dict[str, WindowConfig]:

@@ -14,9 +14,9 @@ from pathlib import Path
 
 import lightning as L
 
+from coopuq import checks
 from coopuq.data.windows import WindowConfig
 from coopuq.io import write_json_atomic
-from coopuq.lit import fields
 from coopuq.lit.checkpoint import CHECKPOINT, save_predictor
 from coopuq.lit.datamodule import WindowDataModule
 from coopuq.lit.module import PredictorModule
@@ -44,13 +44,13 @@ class TrainConfig:
 
     def __post_init__(self):
         for name in ("max_steps", "batch_size", "val_every", "val_windows"):
-            fields.integer(f"train.{name}", getattr(self, name), minimum=1)
+            checks.integer(f"train.{name}", getattr(self, name), minimum=1)
         for name in ("max_delay", "num_workers"):
-            fields.integer(f"train.{name}", getattr(self, name), minimum=0)
+            checks.integer(f"train.{name}", getattr(self, name), minimum=0)
         if self.max_time_s is not None:
-            fields.number("train.max_time_s", self.max_time_s, strict=True)
-        fields.number("train.lr", self.lr, strict=True)
-        fields.choice("train.logger", self.logger, LOGGERS)
+            checks.number("train.max_time_s", self.max_time_s, strict=True)
+        checks.number("train.lr", self.lr, strict=True)
+        checks.choice("train.logger", self.logger, LOGGERS)
         if not isinstance(self.accelerator, str) or not self.accelerator:
             raise ValueError(
                 f"train.accelerator must be a name such as auto, cpu or gpu, "
@@ -65,7 +65,7 @@ class TrainConfig:
                 "train.devices must be a positive number of devices, -1 (all), or a "
                 f"Lightning device string such as auto, got {self.devices!r}"
             )
-        fields.flag("train.progress", self.progress)
+        checks.flag("train.progress", self.progress)
 
 
 def _logger(kind: str, out: Path):
@@ -162,7 +162,7 @@ def train_predictor(
     metrics = {k: float(v) for k, v in trainer.callback_metrics.items()}
     write_json_atomic(
         out / "train.json",
-        fields.json_ready(
+        checks.json_ready(
             {
                 "steps": trainer.global_step,
                 "time_s": elapsed,

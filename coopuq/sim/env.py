@@ -27,8 +27,8 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
+from coopuq.checks import describe, is_count
 from coopuq.geometry import relative_pose
-from coopuq.sim.checks import describe, is_count
 from coopuq.sim.events import TIMEOUT
 from coopuq.sim.navigation import NavGraph
 from coopuq.sim.reward import step_reward

@@ -22,8 +22,8 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from coopuq.checks import describe, real_number
 from coopuq.geometry import rotate_vectors, wrap_angle
-from coopuq.sim.checks import describe, real_number
 
 
 @dataclass(frozen=True)

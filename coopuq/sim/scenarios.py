@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from coopuq.checks import is_count, real_number
 from coopuq.paths import config_dir
-from coopuq.sim.checks import is_count, real_number
 from coopuq.sim.layouts import (
     AUTHORS_ARENAS,
     TRAINING_LAYOUTS,
@@ -82,10 +82,6 @@ class EnvConfig:
                 value = tuple(value)
             kwargs[key] = value
         return cls(**kwargs)
-
-    def validated(self) -> EnvConfig:
-        """The config itself: construction already checked it (kept for callers)."""
-        return self
 
 
 _NESTED = {"robot": RobotConfig, "reward": RewardConfig}

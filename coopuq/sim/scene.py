@@ -24,8 +24,8 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
+from coopuq.checks import describe, real_number
 from coopuq.geometry import ensure_ccw, is_convex_polygon, point_segment_distance
-from coopuq.sim.checks import describe, real_number
 from coopuq.sim.navigation import points_in_convex_polygons
 from coopuq.sim.yaml_file import read_yaml, shown_path
 
