@@ -18,7 +18,7 @@ import torch
 
 from coopuq import checks
 from coopuq.data.build import DatasetConfig, build_dataset
-from coopuq.data.inspect import verify
+from coopuq.data.inspect import check_checksums, verify
 from coopuq.data.windows import WindowConfig
 from coopuq.io import write_json_atomic
 from coopuq.lit.checkpoint import CHECKPOINT, load_predictor
@@ -97,8 +97,9 @@ def prepare(job: PredictJob) -> tuple[Path, Path, str]:
         ds_key,
         ds_cfg,
         lambda d: build_dataset(job.dataset, d, workers=job.dataset_workers),
-        check=verify,
+        check=verify,  # every episode, once, when built
         resumable=True,
+        reuse_check=check_checksums,  # each reuse: shards against index.json, no decoding
     )
     trained_as = TRAINED_AS[job.fusion]
     pred_cfg = {

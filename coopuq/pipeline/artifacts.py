@@ -135,6 +135,7 @@ class ArtifactStore:
         build: Callable[[Path], object],
         check: Check | None = None,
         resumable: bool = False,
+        reuse_check: Check | None = None,
     ) -> Path:
         """Return the artifact's directory, building it under a lock if it is not done or
         is damaged.
@@ -143,12 +144,14 @@ class ArtifactStore:
         only when it returns and `check` (if given) finds no problem: DONE.json, with the
         checksums of what was written, is written last, so an interrupted build is redone.
         A `resumable` build may resume from what an interrupted or damaged one left.
+        Reuse checks the recorded checksums, then `reuse_check` (default: `check`): a cheaper
+        one fits there, since the bytes that match passed `check` when they were built.
         """
         path = self.path(key)
         Path(self.root).mkdir(parents=True, exist_ok=True)
         with FileLock(str(path) + ".lock"):
             if self.is_done(key):
-                damage = self.damage(key, check)
+                damage = self.damage(key, reuse_check or check)
                 if damage is None:
                     return path
                 print(f"cache: {key} is damaged ({damage.reason}); rebuilding", file=sys.stderr)
