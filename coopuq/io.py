@@ -23,6 +23,7 @@ import json
 import os
 import re
 import secrets
+import shutil
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -110,8 +111,6 @@ def atomic_write(path: Path, owner: str = "io", fsync: bool = True) -> Iterator[
             _fsync_dir(path.parent)
     except BaseException:
         if tmp.is_dir() and not tmp.is_symlink():
-            import shutil
-
             shutil.rmtree(tmp, ignore_errors=True)
         else:
             with contextlib.suppress(FileNotFoundError):
