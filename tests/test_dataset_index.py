@@ -60,7 +60,7 @@ BAD_INDEXES = [
     (_shard0(file="/etc/outside.h5"), "got '/etc/outside.h5'"),
     (lambda index: {**index, "schema_version": 7}, "schema version 7; this coopuq reads version 1"),
     (_shard0(samples="many"), "shards[0] (train-00000.h5): samples must be a non-negative"),
-    (_shard0(split="val"), "split 'val' is not one of ['test', 'train']"),
+    (_shard0(split="holdout"), "split 'holdout' is not one of ['test', 'train', 'val']"),
 ]
 
 

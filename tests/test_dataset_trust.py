@@ -191,7 +191,7 @@ def test_a_second_build_stops_at_the_lock_touching_nothing(tiny, tmp_path):
         ("scale.dataset.steps=12.5", "scale.dataset.steps must be an integer ≥ 10"),
         ("scale.dataset.steps=abc", "≥ 10 (one window: 5 past + 5 future), got 'abc'"),
         ("scale.dataset.episodes.train=-3", "scale.dataset.episodes.train must be an integer ≥ 0"),
-        ("+scale.dataset.episodes.val=2", "scale.dataset.episodes.val is not a split"),
+        ("+scale.dataset.episodes.holdout=2", "scale.dataset.episodes.holdout is not a split"),
         ("scale.dataset.episodes_per_shard=0", "scale.dataset.episodes_per_shard must be an"),
         ("data.window.past=0", "data.window.past must be an integer ≥ 1, got 0"),
         ("data.window.future=x", "data.window.future must be an integer ≥ 1, got 'x'"),
@@ -202,7 +202,8 @@ def test_a_second_build_stops_at_the_lock_touching_nothing(tiny, tmp_path):
     ],
 )
 def test_bad_dataset_values_name_the_key_and_write_nothing(tmp_path, override, needle):
-    extra = ["scale.dataset.episodes.test=0"] if "train=0" in override else []
+    empty = ["scale.dataset.episodes.test=0", "scale.dataset.episodes.val=0"]
+    extra = empty if "train=0" in override else []
     out = tmp_path / "ds"
     rc, _, err = run_main("build", *TINY, *extra, override, f"out={out}")
     assert rc == 2 and needle in error_line(err)

@@ -105,7 +105,7 @@ MUTATION = st.one_of(
     st.tuples(st.just("set_entry"), st.integers(0, 2), st.sampled_from(ENTRY_KEYS), VALUE),
     st.tuples(st.just("drop"), st.sampled_from(TOP_KEYS)),
     st.tuples(st.just("drop_entry"), st.integers(0, 2), st.sampled_from(ENTRY_KEYS)),
-    st.tuples(st.just("set_split"), st.sampled_from(["train", "test", "val"]), VALUE),
+    st.tuples(st.just("set_split"), st.sampled_from(["train", "test", "holdout"]), VALUE),
     st.tuples(st.just("whole"), JSON),
 )
 

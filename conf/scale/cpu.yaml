@@ -4,7 +4,7 @@ episodes: 200
 max_steps: 400
 render_size: 640
 dataset:
-  episodes: {train: 160, test: 16}
+  episodes: {train: 160, val: 16, test: 16}
   steps: 400
   episodes_per_shard: 8
 predictor: demo

@@ -4,7 +4,7 @@ episodes: 20
 max_steps: 400
 render_size: 480
 dataset:
-  episodes: {train: 32, test: 6}
+  episodes: {train: 32, val: 4, test: 6}
   steps: 400
   episodes_per_shard: 4
 predictor: demo

@@ -4,7 +4,7 @@ episodes: 1
 max_steps: 60
 render_size: 320
 dataset:
-  episodes: {train: 2, test: 1}
+  episodes: {train: 2, val: 1, test: 1}
   steps: 60
   episodes_per_shard: 1
 predictor: smoke

@@ -54,7 +54,8 @@ __all__ = [
     "window_samples",
 ]
 
-SPLITS = {"train": 0, "test": 1}
+# The number is part of every episode seed: adding `val` left train and test episodes as they were.
+SPLITS = {"train": 0, "test": 1, "val": 2}
 
 
 class DatasetConfigError(BuildError):
@@ -74,7 +75,7 @@ def _check_integer(key: str, value, minimum: int, why: str = "") -> None:
 class DatasetConfig:
     env: EnvConfig
     collect: CollectConfig = field(default_factory=CollectConfig)
-    episodes: dict = field(default_factory=lambda: {"train": 4, "test": 1})
+    episodes: dict = field(default_factory=lambda: {"train": 4, "val": 1, "test": 1})
     steps: int = 400
     episodes_per_shard: int = 4
     past: int = 5  # τ, for the sample counts in the index

@@ -185,7 +185,7 @@ def parser() -> argparse.ArgumentParser:
         action="store_true",
         help="2-D ICP between scans (the default without odometry)",
     )
-    i.add_argument("--split", default="test", choices=["train", "test"])
+    i.add_argument("--split", default="test", choices=["train", "val", "test"])
     i.add_argument(
         "--max-gap",
         type=float,

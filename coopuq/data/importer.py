@@ -42,7 +42,7 @@ from coopuq.sim.lidar import beam_angles
 
 __all__ = ["DatasetImportError", "ImportOptions", "RecordingEpisodes", "import_recording"]
 
-SPLITS = ("train", "test")
+SPLITS = ("train", "val", "test")
 
 
 @dataclass(frozen=True)

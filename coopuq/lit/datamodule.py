@@ -9,12 +9,16 @@ import lightning as L
 import numpy as np
 import torch
 
+from coopuq.data.index import load_index
 from coopuq.data.windows import WindowConfig, WindowDataset
+
+VALIDATION_SPLIT = "val"
 
 
 class WindowDataModule(L.LightningDataModule):
     """Train on the `train` split with neighbour data 0–`max_delay` steps stale; validate on a
-    fixed subset of the `test` split without delay."""
+    fixed subset of the `val` split without delay. The test split is never read here: it is
+    what Table I reports."""
 
     def __init__(
         self,
@@ -36,10 +40,16 @@ class WindowDataModule(L.LightningDataModule):
         )
 
     def setup(self, stage: str | None = None) -> None:
+        splits = list(load_index(self.root)["splits"])
+        if VALIDATION_SPLIT not in splits:
+            raise ValueError(
+                f"{self.root}: no {VALIDATION_SPLIT!r} split to validate on (splits: {splits}); "
+                "build the dataset with dataset.episodes.val >= 1"
+            )
         train_cfg = dataclasses.replace(self.window, delay=0, max_delay=self.max_delay)
         self.train_set = WindowDataset(self.root, "train", train_cfg, seed=self.seed)
         val = WindowDataset(
-            self.root, "test", dataclasses.replace(self.window, delay=0), seed=self.seed
+            self.root, VALIDATION_SPLIT, dataclasses.replace(self.window, delay=0), seed=self.seed
         )
         pick = np.random.default_rng(self.seed).permutation(len(val))[: self.val_windows]
         self.val_set = torch.utils.data.Subset(val, sorted(pick.tolist()))

@@ -30,7 +30,8 @@ LOGGERS = ("csv", "wandb", "none")
 @dataclass(frozen=True)
 class TrainConfig:
     max_steps: int = 2000
-    max_time_s: float | None = None  # stop earlier if this much wall time has passed
+    max_time_s: float | None = None  # a guard only: stops a run that takes far too long, and
+    # says so, since a model stopped on wall time depends on how busy the machine was
     batch_size: int = 32
     lr: float = 2e-3
     max_delay: int = 2  # neighbour data 0..max_delay steps stale during training
@@ -159,12 +160,21 @@ def train_predictor(
     if not trainer.is_global_zero:  # DDP: rank 0 writes the files
         return path
     save_predictor(module.model, path, trained_as=fusion)
+    guard_fired = trainer.global_step < cfg.max_steps
+    if guard_fired:
+        print(
+            f"train: warning: the time guard train.max_time_s={cfg.max_time_s:g} stopped "
+            f"training after {trainer.global_step} of {cfg.max_steps} steps; this model depends "
+            "on the machine's speed, so reruns will not give the same numbers"
+        )
     metrics = {k: float(v) for k, v in trainer.callback_metrics.items()}
     write_json_atomic(
         out / "train.json",
         checks.json_ready(
             {
                 "steps": trainer.global_step,
+                "max_steps": cfg.max_steps,
+                "stopped_by": "max_time_s" if guard_fired else "max_steps",
                 "time_s": elapsed,
                 "metrics": metrics,
                 "parameters": sum(p.numel() for p in module.model.parameters()),
