@@ -18,12 +18,14 @@ import torch
 
 from coopuq import checks
 from coopuq.data.build import DatasetConfig, build_dataset
+from coopuq.data.index import load_index
 from coopuq.data.inspect import check_checksums, verify
+from coopuq.data.schema import LABELS_WORLD
 from coopuq.data.windows import WindowConfig
 from coopuq.io import write_json_atomic
 from coopuq.lit.checkpoint import CHECKPOINT, load_predictor
 from coopuq.lit.evaluate import EvalConfig, evaluate_metrics, measure_bandwidth, measure_fps
-from coopuq.lit.train import TrainConfig, train_predictor
+from coopuq.lit.train import TrainConfig, train_predictor, training_labels
 from coopuq.models.cooperative import CooperativePredictor
 from coopuq.models.sogmp import PredictorConfig
 from coopuq.pipeline.artifacts import ArtifactStore, artifact_key
@@ -68,7 +70,9 @@ class PredictJob:
             )
 
 
-def window_config(job: PredictJob, fusion: str, aggregate: str) -> WindowConfig:
+def window_config(
+    job: PredictJob, fusion: str, aggregate: str, labels: str, extra_labels: tuple[str, ...] = ()
+) -> WindowConfig:
     env = job.dataset.env
     return WindowConfig(
         fusion=fusion,
@@ -77,7 +81,28 @@ def window_config(job: PredictJob, fusion: str, aggregate: str) -> WindowConfig:
         comm_radius=env.comm_radius,
         max_neighbors=env.max_neighbors,
         neighbor_windows=fusion in ("late", "middle") or aggregate != "none",
+        labels=labels,
+        extra_labels=extra_labels,
     )
+
+
+def evaluation_data(job: PredictJob, ds_dir: Path) -> tuple[Path, tuple[str, ...]]:
+    """The dataset Table I is scored on (the built test split, or `eval.dataset`, e.g. an
+    imported recording) and the extra label sets it supports (`oracle` needs a world)."""
+    root = Path(job.eval.dataset) if job.eval.dataset is not None else ds_dir
+    index = load_index(root)  # a one-line error naming the directory if it is not a dataset
+    if job.eval.split not in index["splits"]:
+        raise ValueError(
+            f"{root}: no split {job.eval.split!r} to evaluate on (eval.split); "
+            f"splits: {list(index['splits'])}"
+        )
+    has_world = index.get("labels", LABELS_WORLD) == LABELS_WORLD
+    if job.eval.labels == "oracle" and not has_world:
+        raise ValueError(
+            f"{root}: a real recording has no true occupancy; use eval.labels=fused_scans"
+        )
+    extra = ("oracle",) if job.eval.oracle and has_world and job.eval.labels != "oracle" else ()
+    return root, extra
 
 
 def _strip(cfg: TrainConfig) -> dict:
@@ -110,7 +135,7 @@ def prepare(job: PredictJob) -> tuple[Path, Path, str]:
         "seed": job.seed,
     }
     pred_key = artifact_key(f"predictor-{trained_as}", pred_cfg)
-    window = window_config(job, trained_as, "none")
+    window = window_config(job, trained_as, "none", training_labels(job.train, trained_as))
     ckpt_dir = store.get_or_build(
         pred_key,
         pred_cfg,
@@ -128,20 +153,25 @@ def run(job: PredictJob) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     ds_dir, ckpt, ds_key = prepare(job)
     trained = load_predictor(ckpt, job.predictor, TRAINED_AS[job.fusion])
+    eval_root, extra_labels = evaluation_data(job, ds_dir)
     rows = []
     for aggregate in job.aggregates or AGGREGATES[job.fusion]:
         model = CooperativePredictor(job.predictor, job.fusion, aggregate)
         model.load_state_dict(trained.state_dict())
         model.eval()
-        window = window_config(job, job.fusion, aggregate)
-        conditions = evaluate_metrics(model, ds_dir, window, job.eval)
-        fps, fps_std = measure_fps(model, ds_dir, window, job.eval)
-        bandwidth = measure_bandwidth(model, ds_dir, window, aggregate, job.eval)
+        window = window_config(job, job.fusion, aggregate, job.eval.labels, extra_labels)
+        conditions, by_labels = evaluate_metrics(
+            model, eval_root, window, job.eval, split=job.eval.split
+        )
+        fps, fps_std = measure_fps(model, eval_root, window, job.eval)
+        bandwidth = measure_bandwidth(model, eval_root, window, aggregate, job.eval)
         rows.append(
             {
                 "cooperation": job.fusion,
                 "aggregate": aggregate,
+                "decoder": getattr(job.predictor, "decoder", "autoregressive"),
                 "conditions": conditions,
+                **by_labels,
                 "fps": fps,
                 "fps_std": fps_std,
                 "bandwidth_MBps": bandwidth,
@@ -154,6 +184,8 @@ def run(job: PredictJob) -> dict:
         "fusion": job.fusion,
         "seed": job.seed,
         "eval_seeds": list(job.eval.seeds),
+        "labels": job.eval.labels,
+        "evaluated_on": str(eval_root),
         "rows": rows,
         "train": train_info,
         "dataset": str(ds_dir),

@@ -22,6 +22,8 @@ from coopuq.data.windows import WindowConfig, WindowDataset
 from coopuq.metrics import KEYS, ForecastMeter
 from coopuq.models.cooperative import CooperativePredictor
 
+SCORED_LABELS = ("fused_scans", "own_scans", "oracle")
+
 
 @dataclass(frozen=True)
 class EvalConfig:
@@ -35,6 +37,10 @@ class EvalConfig:
     fps_windows: int = 40
     fps_repeats: int = 3
     bandwidth_steps: int = 100
+    labels: str = "fused_scans"  # what forecasts are scored on (the paper's: the team's scans)
+    oracle: bool = True  # also score on true occupancy, where the data has it (simulation)
+    dataset: str | None = None  # evaluate on this dataset (e.g. an imported recording)
+    split: str = "test"
 
     def __post_init__(self):
         for name in (
@@ -53,6 +59,12 @@ class EvalConfig:
             raise ValueError(f"eval.seeds must be a non-empty list of seeds, got {self.seeds!r}")
         for seed in self.seeds:
             checks.integer("eval.seeds", seed, minimum=0)
+        checks.choice("eval.labels", self.labels, SCORED_LABELS)
+        checks.flag("eval.oracle", self.oracle)
+        if self.dataset is not None and (not isinstance(self.dataset, str) or not self.dataset):
+            raise ValueError(f"eval.dataset must be a dataset directory, got {self.dataset!r}")
+        if not isinstance(self.split, str) or not self.split:
+            raise ValueError(f"eval.split must be a split name, got {self.split!r}")
 
 
 def conditions(window: WindowConfig, cfg: EvalConfig) -> dict[str, WindowConfig]:
@@ -66,41 +78,68 @@ def conditions(window: WindowConfig, cfg: EvalConfig) -> dict[str, WindowConfig]
     return out
 
 
+def _label_keys(window: WindowConfig) -> dict[str, str]:
+    """Batch key of each label set scored: the primary labels, then `extra_labels`."""
+    return {window.labels: "future", **{m: f"future_{m}" for m in window.extra_labels}}
+
+
 @torch.inference_mode()
-def _run(model: CooperativePredictor, data, cfg: EvalConfig, seed: int, desc: str) -> dict:
+def _run(model, data, cfg: EvalConfig, labels: dict[str, str], seed: int, desc: str) -> dict:
+    """{label set: metrics} of one pass over `data` (one forecast per window, scored on every
+    label set in `labels`)."""
     torch.manual_seed(seed)
     loader = torch.utils.data.DataLoader(data, batch_size=cfg.batch_size, shuffle=False)
-    meter = ForecastMeter()
+    meters = {name: ForecastMeter() for name in labels}
     for batch in tqdm(loader, desc=desc, unit="batch", leave=False):
-        meter.update(model(batch, samples=cfg.samples)["pred"], batch["future"])
-    return meter.compute()
+        pred = model(batch, samples=cfg.samples)["pred"]
+        for name, key in labels.items():
+            meters[name].update(pred, batch[key])
+    return {name: meter.compute() for name, meter in meters.items()}
+
+
+def _over_seeds(per_seed: list[dict]) -> dict:
+    """{metric: {"mean": [h], "std": [h]}} over the evaluation seeds' results."""
+    return {
+        m: {
+            "mean": np.mean([s[m] for s in per_seed], axis=0).tolist(),
+            "std": (
+                np.std([s[m] for s in per_seed], axis=0, ddof=1).tolist()
+                if len(per_seed) > 1
+                else [0.0] * len(per_seed[0][m])
+            ),
+        }
+        for m in KEYS  # ours and the authors' definitions (coopuq.metrics)
+    }
 
 
 def evaluate_metrics(
-    model: CooperativePredictor, root: Path, window: WindowConfig, cfg: EvalConfig
-) -> dict:
-    """{condition: {metric: {"mean": [h], "std": [h]}}} over the evaluation seeds."""
+    model, root: Path, window: WindowConfig, cfg: EvalConfig, split: str = "test"
+) -> tuple[dict, dict]:
+    """Score `model` on `split`: ({condition: {metric: {"mean": [h], "std": [h]}}} on the
+    window's primary labels, {extra label set: the same for the no-delay condition}).
+
+    `model` is anything called as `model(batch, samples=M)["pred"]` → (B, h, S, S) occupancy
+    probabilities: a CooperativePredictor or a baseline such as persistence."""
     model.eval()
-    results = {}
+    labels = _label_keys(window)
+    results, extra = {}, {}
     for name, wcfg in conditions(window, cfg).items():
+        scored = labels if name == "no_delay" else {window.labels: "future"}
         per_seed = []
         for seed in cfg.seeds:
-            ds = WindowDataset(root, "test", wcfg, seed=seed)
+            ds = WindowDataset(root, split, wcfg if name == "no_delay" else _primary(wcfg), seed)
             pick = np.random.default_rng(seed).permutation(len(ds))[: cfg.windows]
             subset = torch.utils.data.Subset(ds, sorted(pick.tolist()))
-            per_seed.append(_run(model, subset, cfg, seed, f"eval {name} seed {seed}"))
-        results[name] = {
-            m: {
-                "mean": np.mean([s[m] for s in per_seed], axis=0).tolist(),
-                "std": (
-                    np.std([s[m] for s in per_seed], axis=0, ddof=1).tolist()
-                    if len(per_seed) > 1
-                    else [0.0] * len(per_seed[0][m])
-                ),
-            }
-            for m in KEYS  # ours and the authors' definitions (coopuq.metrics)
-        }
-    return results
+            per_seed.append(_run(model, subset, cfg, scored, seed, f"eval {name} seed {seed}"))
+        results[name] = _over_seeds([s[window.labels] for s in per_seed])
+        if name == "no_delay":
+            extra = {m: _over_seeds([s[m] for s in per_seed]) for m in window.extra_labels}
+    return results, extra
+
+
+def _primary(window: WindowConfig) -> WindowConfig:
+    """The window without its extra label sets (they are scored without delay only)."""
+    return dataclasses.replace(window, extra_labels=())
 
 
 @torch.inference_mode()
@@ -111,7 +150,7 @@ def measure_fps(
     fusion included; all robots' forecasts of a cooperative forecast are computed here, so
     this is the cost of the whole cooperative forecast. Mean and std over repeats."""
     model.eval()
-    ds = WindowDataset(root, "test", dataclasses.replace(window, delay=0, max_delay=None))
+    ds = WindowDataset(root, cfg.split, dataclasses.replace(window, delay=0, max_delay=None))
     picks = np.random.default_rng(0).permutation(len(ds))[: cfg.fps_windows].tolist()
     for k in picks[:3]:  # warm-up
         model({key: v[None] for key, v in ds[k].items()}, samples=cfg.samples)
@@ -138,7 +177,7 @@ def measure_bandwidth(
     fusion = window.fusion
     if fusion == "none":
         return None
-    ds = WindowDataset(root, "test", dataclasses.replace(window, delay=0, max_delay=None))
+    ds = WindowDataset(root, cfg.split, dataclasses.replace(window, delay=0, max_delay=None))
     rows = np.flatnonzero((ds.items[:, 0] == 0) & (ds.items[:, 1] == 0) & (ds.items[:, 2] == 0))
     rows = rows[: cfg.bandwidth_steps]
     ep = ds._episode(0, 0)[0]  # the dataset's own cached copy of the split's first episode

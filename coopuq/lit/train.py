@@ -22,9 +22,25 @@ from coopuq.lit.datamodule import WindowDataModule
 from coopuq.lit.module import PredictorModule
 from coopuq.models.sogmp import PredictorConfig
 
-__all__ = ["CHECKPOINT", "LOGGERS", "TrainConfig", "train_predictor"]
+__all__ = [
+    "CHECKPOINT",
+    "LABELS_PER_MODE",
+    "LOGGERS",
+    "TRAINING_LABELS",
+    "TrainConfig",
+    "train_predictor",
+    "training_labels",
+]
 
 LOGGERS = ("csv", "wandb", "none")
+TRAINING_LABELS = ("per_mode", "fused_scans", "own_scans", "oracle")
+# per_mode: what each trained backbone can see (the authors' code)
+LABELS_PER_MODE = {"none": "own_scans", "early": "fused_scans", "middle": "fused_scans"}
+
+
+def training_labels(cfg: TrainConfig, trained_as: str) -> str:
+    """The label set a backbone trained as `trained_as` (none, early, middle) learns."""
+    return LABELS_PER_MODE[trained_as] if cfg.labels == "per_mode" else cfg.labels
 
 
 @dataclass(frozen=True)
@@ -42,6 +58,10 @@ class TrainConfig:
     accelerator: str = "auto"
     devices: int | str = 1  # > 1 GPUs: Lightning DDP
     progress: bool = True  # the progress bar
+    # What the model learns to forecast: `per_mode` (the authors' protocol: none and the ego
+    # model of late fusion learn their own future scans, early and middle the team's fused
+    # future scans), or one label set for every mode.
+    labels: str = "per_mode"
 
     def __post_init__(self):
         for name in ("max_steps", "batch_size", "val_every", "val_windows"):
@@ -67,6 +87,7 @@ class TrainConfig:
                 f"Lightning device string such as auto, got {self.devices!r}"
             )
         checks.flag("train.progress", self.progress)
+        checks.choice("train.labels", self.labels, TRAINING_LABELS)
 
 
 def _logger(kind: str, out: Path):
