@@ -24,7 +24,7 @@ import torch
 
 from coopuq.io import file_sha256, write_bytes_atomic, write_json_atomic
 from coopuq.models.cooperative import CooperativePredictor
-from coopuq.models.sogmp import PredictorConfig
+from coopuq.models.sogmp import PredictorConfig, with_variant_defaults
 
 CHECKPOINT = "model.pt"
 FORMAT = "coopuq-predictor"
@@ -153,6 +153,8 @@ def load_predictor(path: Path, predictor: PredictorConfig, fusion: str) -> Coope
     meta = _read_config(path)
     wanted = {"predictor": dataclasses.asdict(predictor), "fusion": fusion}
     saved = {k: meta.get(k) for k in wanted}
+    if isinstance(saved["predictor"], dict):  # saved before the variant fields existed
+        saved["predictor"] = with_variant_defaults(saved["predictor"])
     diff = _differences(saved, wanted)
     if diff:
         raise CheckpointMismatchError(

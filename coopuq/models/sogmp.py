@@ -1,17 +1,28 @@
 """SOGMP++ backbone (Xie et al., 2023): ConvLSTM encoder + convolutional VAE, multi-step.
 
 Per window the predictor sees τ ego-aligned occupancy grids (B, τ, S, S) and forecasts h grids.
-Each ConvLSTM step takes the grid plus a static-map channel, the mean of the τ aligned past
-grids (ego motion is compensated, so static structure is where the past agrees). After the
-past, each horizon step encodes [h_t, static] into a spatial Gaussian latent (2 × S/4 × S/4 at
-paper widths), draws z, decodes the next grid and feeds that forecast back through one more
-ConvLSTM step: τ + h − 1 ConvLSTM calls per rollout, the history is never re-encoded.
+A static map of the past (`coopuq.models.static_maps`, `PredictorConfig.static_map`) goes to
+the latent encoder beside the ConvLSTM state; with `static_map="mean"` (the mean of the past
+grids) it also enters every ConvLSTM step as a second channel, with `"log_odds"` (the authors'
+binary log-odds map) the ConvLSTM sees the grids alone, as in their code. After the τ past
+grids the encoder turns [h_t, static] into a spatial Gaussian latent q(z | history)
+(2 × S/4 × S/4 at paper widths), and `PredictorConfig.decoder` says how the h future grids
+come out of it:
 
-z is drawn from q(z | history) in training and at test time alike (as in SOGMP++), so M
-rollouts from one encoded history give M samples of the future (eq. 2), each fed back on its
-own, and their spread is the uncertainty of eq. 9. Loss per step (SOGMP++): BCE summed over the
-cells + kl_weight · KL(q ‖ N(0, I)) summed over the latent, averaged over samples, batch and
-horizon steps.
+* `autoregressive`: each horizon step draws z, decodes the next grid and feeds that forecast
+  back through one more ConvLSTM step: τ + h − 1 ConvLSTM calls and h latents per rollout,
+  the history never re-encoded.
+* `direct` (the authors' multi-step SOGMP++): one draw z decodes all h grids at once, the
+  decoder's last convolution emitting h channels; τ ConvLSTM calls, one encoder and one
+  decoder pass, nothing fed back.
+
+z is drawn from q(z | history) in training and at test time alike (as in SOGMP++), so M draws
+from one encoded history give M samples of the future (eq. 2): M rollouts each fed back on its
+own, or M latents each decoded once. Their spread is the uncertainty of eq. 9. The loss
+(`coopuq.models.vae.vae_loss`) is BCE summed over the cells + kl_weight · KL(q ‖ N(0, I))
+summed over the latent dims, per horizon step, averaged over samples and batch: the
+autoregressive rollout pays the KL of each step's own latent, direct decoding pays its one
+latent's KL once per forecast, that is KL / h per step.
 """
 
 from __future__ import annotations
@@ -20,15 +31,29 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import torch
-import torch.nn.functional as F
 from torch import Tensor, nn
 
+from coopuq import checks
 from coopuq.models.convlstm import ConvLSTMCell, LSTMState
+from coopuq.models.static_maps import STATIC_MAPS, static_map
+from coopuq.models.vae import (
+    LatentDecoder,
+    LatentEncoder,
+    kl_standard_normal,
+    reparameterize,
+    vae_loss,
+)
+
+DECODERS = ("autoregressive", "direct")
+# What a model.json written before `decoder` and `static_map` existed was trained as; fixed
+# here so that changing the defaults never changes how an old checkpoint is read.
+SAVED_BEFORE_VARIANTS = {"decoder": "autoregressive", "static_map": "mean"}
 
 
 @dataclass(frozen=True)
 class PredictorConfig:
-    """Widths of the backbone. Decoder widths mirror the encoder's (enc2 → enc1 → enc1)."""
+    """Widths of the backbone and its variants. Decoder widths mirror the encoder's
+    (enc2 → enc1 → enc1)."""
 
     hidden: int = 32  # ConvLSTM channels
     kernel: int = 3  # ConvLSTM kernel
@@ -41,12 +66,21 @@ class PredictorConfig:
     past: int = 5  # τ (the model takes any τ; for callers and data)
     future: int = 5  # h
     size: int = 64  # S
+    decoder: str = "autoregressive"  # or "direct": one latent decodes all h grids
+    static_map: str = "mean"  # or "log_odds": the authors' binary map, encoder only
 
     def __post_init__(self):
         if self.size % 4:
             raise ValueError(f"size must be a multiple of 4 (two stride-2 stages), got {self.size}")
         if min(self.hidden, self.enc1, self.enc2, self.res_hidden, self.latent) < 1:
             raise ValueError("all widths must be >= 1")
+        checks.choice("predictor.decoder", self.decoder, DECODERS)
+        checks.choice("predictor.static_map", self.static_map, STATIC_MAPS)
+
+    @property
+    def static_in_convlstm(self) -> bool:
+        """Whether every ConvLSTM step also takes the static map (`mean` only)."""
+        return self.static_map == "mean"
 
     @classmethod
     def paper(cls, **overrides) -> PredictorConfig:
@@ -65,6 +99,12 @@ class PredictorConfig:
         return cls(**{**base, **overrides})
 
 
+def with_variant_defaults(saved: dict) -> dict:
+    """A saved predictor config (dict) with the variant fields an older save lacks filled in
+    as it was trained (`SAVED_BEFORE_VARIANTS`)."""
+    return {**SAVED_BEFORE_VARIANTS, **saved}
+
+
 class RolloutState(NamedTuple):
     """What a rollout carries: the ConvLSTM state and the static map (B, 1, S, S)."""
 
@@ -76,139 +116,48 @@ class RolloutState(NamedTuple):
         return RolloutState(self.lstm.repeat(m), self.static.repeat(m, 1, 1, 1))
 
 
-def static_map(past: Tensor) -> Tensor:
-    """Static-map channel: past (B, τ, S, S) ego-aligned grids → (B, 1, S, S) their mean."""
-    return past.mean(dim=1, keepdim=True)
-
-
-def reparameterize(mu: Tensor, logvar: Tensor) -> Tensor:
-    """A draw z = μ + σ ⊙ ε, ε ~ N(0, I), of q(z | ·) (the sampling behind eq. 2 and 9).
-
-    mu, logvar: (B, L, s, s) → z (B, L, s, s).
-    """
-    return mu + torch.exp(0.5 * logvar) * torch.randn_like(mu)
-
-
-def kl_standard_normal(mu: Tensor, logvar: Tensor) -> Tensor:
-    """KL(N(μ, σ²) ‖ N(0, I)) in closed form, summed over the latent: (B, L, s, s) → (B,)."""
-    return 0.5 * (mu.square() + logvar.exp() - 1.0 - logvar).flatten(1).sum(dim=1)
-
-
-def bce_per_grid(logits: Tensor, target: Tensor) -> Tensor:
-    """Binary cross-entropy summed over the cells: (..., S, S) logits and labels → (...)."""
-    bce = F.binary_cross_entropy_with_logits(logits, target, reduction="none")
-    return bce.sum(dim=(-2, -1))
-
-
-def vae_loss(
-    logits: Tensor, step_kl: Tensor, future: Tensor, kl_weight: float
-) -> dict[str, Tensor]:
-    """The SOGMP++ objective: BCE + kl_weight · KL, each averaged over samples, batch, steps.
-
-    logits: (M, B, h, S, S) sampled rollouts; step_kl: (M, B, h) the KL of each drawn latent;
-    future: (B, h, S, S) labels. Returns scalars `loss`, `bce` (per grid, summed over cells)
-    and `kl` (per latent, summed over its dims).
-    """
-    bce = bce_per_grid(logits, future.expand_as(logits)).mean()
-    kl = step_kl.mean()
-    return {"loss": bce + kl_weight * kl, "bce": bce, "kl": kl}
-
-
-class ResidualBlock(nn.Module):
-    """x + BN(conv1×1(ReLU(BN(conv3×3(ReLU(x)))))) with a `hidden`-channel bottleneck."""
-
-    def __init__(self, channels: int, hidden: int):
-        super().__init__()
-        self.block = nn.Sequential(
-            nn.ReLU(),
-            nn.Conv2d(channels, hidden, 3, padding=1, bias=False),
-            nn.BatchNorm2d(hidden),
-            nn.ReLU(),
-            nn.Conv2d(hidden, channels, 1, bias=False),
-            nn.BatchNorm2d(channels),
-        )
-
-    def forward(self, x: Tensor) -> Tensor:
-        return x + self.block(x)
-
-
-def residual_stack(channels: int, hidden: int, layers: int) -> nn.Sequential:
-    return nn.Sequential(*[ResidualBlock(channels, hidden) for _ in range(layers)], nn.ReLU())
-
-
-class LatentEncoder(nn.Module):
-    """(B, in, S, S) → Gaussian parameters μ, log σ², each (B, latent, S/4, S/4)."""
-
-    def __init__(self, in_channels: int, cfg: PredictorConfig):
-        super().__init__()
-        self.features = nn.Sequential(
-            nn.Conv2d(in_channels, cfg.enc1, 4, stride=2, padding=1),
-            nn.BatchNorm2d(cfg.enc1),
-            nn.ReLU(),
-            nn.Conv2d(cfg.enc1, cfg.enc2, 4, stride=2, padding=1),
-            nn.BatchNorm2d(cfg.enc2),
-            residual_stack(cfg.enc2, cfg.res_hidden, cfg.res_layers),
-        )
-        self.gaussian = nn.Conv2d(cfg.enc2, 2 * cfg.latent, 1)
-
-    def forward(self, x: Tensor) -> tuple[Tensor, Tensor]:
-        mu, logvar = torch.chunk(self.gaussian(self.features(x)), 2, dim=1)
-        return mu, logvar
-
-
-class LatentDecoder(nn.Module):
-    """z (B, latent, S/4, S/4) → occupancy logits (B, 1, S, S)."""
-
-    def __init__(self, cfg: PredictorConfig):
-        super().__init__()
-        self.net = nn.Sequential(
-            nn.ConvTranspose2d(cfg.latent, cfg.enc2, 1),
-            residual_stack(cfg.enc2, cfg.res_hidden, cfg.res_layers),
-            nn.ConvTranspose2d(cfg.enc2, cfg.enc1, 4, stride=2, padding=1),
-            nn.BatchNorm2d(cfg.enc1),
-            nn.ReLU(),
-            nn.ConvTranspose2d(cfg.enc1, cfg.enc1, 4, stride=2, padding=1),
-            nn.BatchNorm2d(cfg.enc1),
-            nn.ReLU(),
-            nn.Conv2d(cfg.enc1, 1, 3, padding=1),
-        )
-
-    def forward(self, z: Tensor) -> Tensor:
-        return self.net(z)
-
-
 class SOGMPPredictor(nn.Module):
-    """SOGMP++ with a stateful multi-step rollout (see the module docstring).
+    """SOGMP++ with a stateful autoregressive rollout or direct decoding (module docstring).
 
     forward(past (B, τ, S, S), future (B, h, S, S) | None, samples=M) → dict with `pred`
     (B, h, S, S) the mean of the M sampled forecasts, `samples` (M, B, h, S, S), their
-    `logits` and `step_kl` (M, B, h), and with `future`: `loss`, `bce`, `kl` (scalars).
-    `teacher_forcing=True` feeds the labels back instead of the model's own forecasts.
+    `logits`, `step_kl` (M, B, L) the KL of each drawn latent (L = h autoregressive, 1 direct)
+    and with `future`: `loss`, `bce`, `kl` (scalars, see `coopuq.models.vae.vae_loss`).
+    `teacher_forcing=True` (autoregressive only) feeds the labels back instead of the model's
+    own forecasts.
     """
 
     def __init__(self, cfg: PredictorConfig = PredictorConfig()):
         super().__init__()
         self.cfg = cfg
-        self.convlstm = ConvLSTMCell(2, cfg.hidden, cfg.kernel)  # grid + static map
+        grid_channels = 2 if cfg.static_in_convlstm else 1
+        self.convlstm = ConvLSTMCell(grid_channels, cfg.hidden, cfg.kernel)
         self.encoder = LatentEncoder(cfg.hidden + 1, cfg)  # [h_t, static map]
-        self.decoder = LatentDecoder(cfg)
+        out_channels = cfg.future if cfg.decoder == "direct" else 1
+        self.decoder = LatentDecoder(cfg, out_channels)
 
     def step(self, state: RolloutState, grid: Tensor) -> RolloutState:
         """One ConvLSTM step on grid (B, S, S)."""
-        x = torch.cat([grid.unsqueeze(1), state.static], dim=1)
+        x = grid.unsqueeze(1)
+        if self.cfg.static_in_convlstm:
+            x = torch.cat([x, state.static], dim=1)
         return RolloutState(self.convlstm(x, state.lstm), state.static)
 
     def encode(self, past: Tensor) -> RolloutState:
         """The state after the τ past grids (B, τ, S, S): τ ConvLSTM steps."""
-        static = static_map(past)
+        static = static_map(past, self.cfg.static_map)
         state = RolloutState(self.convlstm.initial_state(static), static)
         for k in range(past.shape[1]):
             state = self.step(state, past[:, k])
         return state
 
+    def latent(self, state: RolloutState) -> tuple[Tensor, Tensor]:
+        """q(z | history) of the state: μ, log σ², each (B, latent, S/4, S/4)."""
+        return self.encoder(torch.cat([state.lstm.h, state.static], dim=1))
+
     def decode_step(self, state: RolloutState) -> tuple[Tensor, Tensor]:
         """The next grid from the state: logits (B, S, S), KL of the drawn latent (B,)."""
-        mu, logvar = self.encoder(torch.cat([state.lstm.h, state.static], dim=1))
+        mu, logvar = self.latent(state)
         logits = self.decoder(reparameterize(mu, logvar))
         return logits[:, 0], kl_standard_normal(mu, logvar)
 
@@ -219,7 +168,7 @@ class SOGMPPredictor(nn.Module):
         future: Tensor | None = None,
         teacher_forcing: bool = False,
     ) -> tuple[Tensor, Tensor]:
-        """h steps from the encoded past: logits (B, h, S, S) and KL (B, h).
+        """h autoregressive steps from the encoded past: logits (B, h, S, S) and KL (B, h).
 
         Each forecast (or, with teacher forcing, the label future[:, j]) is fed back through
         one ConvLSTM step; the last forecast needs none.
@@ -236,6 +185,34 @@ class SOGMPPredictor(nn.Module):
             kls.append(kl)
         return torch.stack(logits, dim=1), torch.stack(kls, dim=1)
 
+    def decode_direct(self, state: RolloutState, samples: int) -> tuple[Tensor, Tensor]:
+        """M latent draws from the encoded past (B rows), each decoded into all h grids at once.
+
+        Returns logits (M·B, h, S, S) and the KL of each draw's latent (M·B, 1), sample-major.
+        The encoder runs once: q(z | history) is the same for the M draws.
+        """
+        mu, logvar = self.latent(state)
+        kl = kl_standard_normal(mu, logvar).repeat(samples)
+        z = reparameterize(mu.repeat(samples, 1, 1, 1), logvar.repeat(samples, 1, 1, 1))
+        return self.decoder(z), kl.unsqueeze(1)
+
+    def _sampled_logits(
+        self, state: RolloutState, future: Tensor | None, samples: int, teacher_forcing: bool
+    ) -> tuple[Tensor, Tensor]:
+        """(M·B, h, S, S) logits and (M·B, L) latent KLs of M sampled forecasts."""
+        if self.cfg.decoder == "direct":
+            if teacher_forcing:
+                raise ValueError("teacher forcing needs decoder='autoregressive'")
+            if future is not None and future.shape[1] != self.cfg.future:
+                raise ValueError(
+                    f"decoder='direct' forecasts future={self.cfg.future} steps, "
+                    f"got labels for {future.shape[1]}"
+                )
+            return self.decode_direct(state, samples)
+        horizon = future.shape[1] if future is not None else self.cfg.future
+        tiled = future.repeat(samples, 1, 1, 1) if future is not None else None
+        return self.rollout(state.repeat(samples), horizon, tiled, teacher_forcing)
+
     def predict(
         self,
         state: RolloutState,
@@ -243,13 +220,11 @@ class SOGMPPredictor(nn.Module):
         samples: int = 1,
         teacher_forcing: bool = False,
     ) -> dict[str, Tensor]:
-        """M sampled rollouts from an encoded state (B rows) → the dict of `forward`."""
+        """M sampled forecasts from an encoded state (B rows) → the dict of `forward`."""
         if samples < 1:
             raise ValueError(f"samples must be >= 1, got {samples}")
         b = state.static.shape[0]
-        horizon = future.shape[1] if future is not None else self.cfg.future
-        tiled = future.repeat(samples, 1, 1, 1) if future is not None else None
-        logits, kl = self.rollout(state.repeat(samples), horizon, tiled, teacher_forcing)
+        logits, kl = self._sampled_logits(state, future, samples, teacher_forcing)
         logits = logits.unflatten(0, (samples, b))
         probs = torch.sigmoid(logits)
         out = {"pred": probs.mean(dim=0), "samples": probs, "logits": logits}
