@@ -16,6 +16,8 @@ Forecast-level fusion needs forecasts to share and middle fusion is its own aggr
 (none, max | uncertainty), (late, none) and (middle, max | uncertainty) are rejected.
 The late modes train the backbone on the ego windows only (the neighbours' forecasts enter the
 returned fused forecast without gradients in training mode).
+Every mode runs on either backbone variant (`PredictorConfig.decoder`, `.static_map`): what is
+fused (forecasts, or ConvLSTM states before decoding) is the same for both.
 """
 
 from __future__ import annotations
@@ -25,7 +27,8 @@ from torch import Tensor, nn
 
 from coopuq.fusion import entropy, max_fusion, uncertainty_fusion
 from coopuq.models.convlstm import LSTMState
-from coopuq.models.sogmp import PredictorConfig, RolloutState, SOGMPPredictor, vae_loss
+from coopuq.models.sogmp import PredictorConfig, RolloutState, SOGMPPredictor
+from coopuq.models.vae import vae_loss
 from coopuq.models.warp import warp_to_ego
 from coopuq.ogm import GRID_RESOLUTION
 
@@ -59,6 +62,56 @@ def align_in_time(maps: Tensor, delay: Tensor) -> Tensor:
 def scatter_rows(rows: Tensor, index: Tensor, total: int) -> Tensor:
     """Place rows (n, ...) at positions index (n,) of a zero tensor (total, ...)."""
     return rows.new_zeros((total, *rows.shape[1:])).index_copy(0, index, rows)
+
+
+def valid_neighbours(batch: dict[str, Tensor], covered: Tensor) -> Tensor:
+    """(B, K, S, S) bool: neighbour present and the ego cell inside its warped grid."""
+    return covered & (batch["neighbor_mask"] > 0)[..., None, None]
+
+
+def fuse_forecasts(
+    ego_p: Tensor,
+    nbr_p: Tensor,
+    batch: dict[str, Tensor],
+    aggregate: str,
+    resolution: float = GRID_RESOLUTION,
+    ego_u: Tensor | None = None,
+    nbr_u: Tensor | None = None,
+) -> tuple[Tensor, Tensor]:
+    """Fuse the ego forecast with the neighbours' received ones (eq. 5, or eq. 10–11).
+
+    ego_p: (B, h, S, S); nbr_p: (B, K, h, S, S) in the neighbours' frames, sent
+    batch["delay"] (B,) steps ago from the frames batch["neighbor_pose"] (B, K, 3);
+    batch["neighbor_mask"] (B, K) marks who sent. aggregate is "max" or "uncertainty"; the
+    latter also takes the eq. 9 maps ego_u, nbr_u (same shapes). Returns the fused occupancy
+    and uncertainty, (B, h, S, S) each: eq. 11 for uncertainty fusion; for max fusion, whose
+    messages carry no uncertainty, the normalised entropy of the fused map itself (eq. 8 per
+    cell).
+    """
+    b, k, h = nbr_p.shape[:3]
+    by_uncertainty = aggregate == "uncertainty"
+    if by_uncertainty and (ego_u is None or nbr_u is None):
+        raise ValueError("uncertainty fusion needs ego_u and nbr_u")
+    delay = batch.get("delay", torch.zeros(b, dtype=torch.long, device=ego_p.device))
+    probs, valid = ego_p.unsqueeze(0), None
+    uncs = ego_u.unsqueeze(0) if by_uncertainty else None
+    if k:
+        maps = [align_in_time(nbr_p, delay)]
+        if by_uncertainty:
+            # Uncertainty travels as confidence 1 − u, so that taps off the neighbour's
+            # grid read as unknown (u = 1), not as confidently free.
+            maps.append(1.0 - align_in_time(nbr_u, delay))
+        warped, covered = warp_to_ego(torch.cat(maps, 2), batch["neighbor_pose"], resolution)
+        warped = warped.transpose(0, 1)  # (K, B, ·, S, S)
+        probs = torch.cat([probs, warped[:, :, :h]])
+        if by_uncertainty:
+            uncs = torch.cat([uncs, 1.0 - warped[:, :, h:]])
+        valid = torch.cat([torch.ones_like(covered[:, :1]), valid_neighbours(batch, covered)], 1)
+        valid = valid.transpose(0, 1).unsqueeze(2)  # (1 + K, B, 1, S, S)
+    if by_uncertainty:
+        return uncertainty_fusion(probs, uncs, valid)
+    pred = max_fusion(probs, valid)
+    return pred, entropy(pred.unsqueeze(0))
 
 
 class StateGate(nn.Module):
@@ -157,10 +210,6 @@ class CooperativePredictor(nn.Module):
         index = torch.nonzero(batch["neighbor_mask"].reshape(-1) > 0).squeeze(1)
         return flat[index], index, flat.shape[0]
 
-    def _valid(self, batch: dict[str, Tensor], covered: Tensor) -> Tensor:
-        """(B, K, S, S) bool: neighbour present and the ego cell inside its warped grid."""
-        return covered & (batch["neighbor_mask"] > 0)[..., None, None]
-
     def fuse(
         self,
         ego_p: Tensor,
@@ -169,41 +218,8 @@ class CooperativePredictor(nn.Module):
         ego_u: Tensor | None = None,
         nbr_u: Tensor | None = None,
     ) -> tuple[Tensor, Tensor]:
-        """Fuse the ego forecast with the neighbours' received ones (eq. 5, or eq. 10–11).
-
-        ego_p: (B, h, S, S); nbr_p: (B, K, h, S, S) in the neighbours' frames, sent
-        batch["delay"] (B,) steps ago from the frames batch["neighbor_pose"] (B, K, 3);
-        batch["neighbor_mask"] (B, K) marks who sent. aggregate=uncertainty also takes the
-        eq. 9 maps ego_u, nbr_u (same shapes). Returns the fused occupancy and uncertainty,
-        (B, h, S, S) each: eq. 11 for uncertainty fusion; for max fusion, whose messages carry
-        no uncertainty, the normalised entropy of the fused map itself (eq. 8 per cell).
-        """
-        b, k, h = nbr_p.shape[:3]
-        by_uncertainty = self.aggregate == "uncertainty"
-        if by_uncertainty and (ego_u is None or nbr_u is None):
-            raise ValueError("uncertainty fusion needs ego_u and nbr_u")
-        delay = batch.get("delay", torch.zeros(b, dtype=torch.long, device=ego_p.device))
-        probs, valid = ego_p.unsqueeze(0), None
-        uncs = ego_u.unsqueeze(0) if by_uncertainty else None
-        if k:
-            maps = [align_in_time(nbr_p, delay)]
-            if by_uncertainty:
-                # Uncertainty travels as confidence 1 − u, so that taps off the neighbour's
-                # grid read as unknown (u = 1), not as confidently free.
-                maps.append(1.0 - align_in_time(nbr_u, delay))
-            warped, covered = warp_to_ego(
-                torch.cat(maps, 2), batch["neighbor_pose"], self.resolution
-            )
-            warped = warped.transpose(0, 1)  # (K, B, ·, S, S)
-            probs = torch.cat([probs, warped[:, :, :h]])
-            if by_uncertainty:
-                uncs = torch.cat([uncs, 1.0 - warped[:, :, h:]])
-            valid = torch.cat([torch.ones_like(covered[:, :1]), self._valid(batch, covered)], 1)
-            valid = valid.transpose(0, 1).unsqueeze(2)  # (1 + K, B, 1, S, S)
-        if by_uncertainty:
-            return uncertainty_fusion(probs, uncs, valid)
-        pred = max_fusion(probs, valid)
-        return pred, entropy(pred.unsqueeze(0))
+        """`fuse_forecasts` with this model's aggregate and grid resolution."""
+        return fuse_forecasts(ego_p, nbr_p, batch, self.aggregate, self.resolution, ego_u, nbr_u)
 
     def _late(self, batch: dict[str, Tensor], samples: int) -> dict[str, Tensor]:
         past, future = batch["past"], batch.get("future")
@@ -241,7 +257,8 @@ class CooperativePredictor(nn.Module):
             feats = torch.cat([state.lstm.h[b:], state.lstm.c[b:]], dim=1)
             feats = scatter_rows(feats, index, total).reshape(b, k, 2 * c, s, s)
             warped, covered = warp_to_ego(feats, batch["neighbor_pose"], self.resolution)
-            ego = self.gate(ego, warped[:, :, :c], warped[:, :, c:], self._valid(batch, covered))
+            valid = valid_neighbours(batch, covered)
+            ego = self.gate(ego, warped[:, :, :c], warped[:, :, c:], valid)
         fused = RolloutState(ego, state.static[:b])
         out = self.backbone.predict(fused, batch.get("future"), samples)
         return self._result(out["pred"], entropy(out["samples"]), out)
