@@ -1,8 +1,16 @@
-"""Predictor speed on this CPU, with 1 and 2 torch threads.
+"""Predictor cost and speed on this CPU.
 
-    python benchmarks/bench_predictor.py [--repeats 30] [--threads 1 2]
+    python benchmarks/bench_predictor.py [--repeats 30] [--threads 1 2] [--cost-only]
 
-Prints the median wall time (eval mode, torch.inference_mode, after warm-up) of:
+First, the cost per forecast of every backbone variant (eval mode, torch.inference_mode, one
+window: batch 1, τ = 5, h = 5), at demo and paper widths, for each decoder (autoregressive,
+direct) and static map (mean, log_odds), with M = 1 and M = 4 samples (M = 4: the evaluation's
+default): FLOPs counted by torch.utils.flop_counter.FlopCounterMode (convolutions and matrix
+products, 2 per multiply-add; element-wise work such as the LSTM gates is not counted), and the
+wall time with torch.set_num_threads(2), as the median over --repeats rounds after warm-up,
+with the interquartile range and the min–max; each round times every variant once in turn.
+
+Then (skipped with --cost-only) the median wall time, with each of --threads, of:
 (a) at paper widths, one forecast (τ = 5, h = 5, batch 1, one sample) of the stateful rollout
     (τ + h − 1 = 9 ConvLSTM steps) against a straightforward SOGMP++ rollout that re-encodes
     the whole growing history through the ConvLSTM before every horizon step (35 steps);
@@ -19,6 +27,7 @@ Prints the median wall time (eval mode, torch.inference_mode, after warm-up) of:
 from __future__ import annotations
 
 import argparse
+import itertools
 import statistics
 import sys
 from collections.abc import Callable
@@ -29,12 +38,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import torch  # noqa: E402
 from _common import time_call  # noqa: E402
 from torch import Tensor  # noqa: E402
+from torch.utils.flop_counter import FlopCounterMode  # noqa: E402
 
 from coopuq.fusion import entropy  # noqa: E402
 from coopuq.models import CooperativePredictor, PredictorConfig, SOGMPPredictor  # noqa: E402
-from coopuq.models.sogmp import RolloutState, static_map  # noqa: E402
+from coopuq.models.sogmp import DECODERS, RolloutState  # noqa: E402
+from coopuq.models.static_maps import STATIC_MAPS, mean_static_map  # noqa: E402
 
 ROBOTS, SAMPLES = 3, 4
+COST_THREADS = 2
 
 
 class ReencodingSOGMP(SOGMPPredictor):
@@ -42,7 +54,7 @@ class ReencodingSOGMP(SOGMPPredictor):
     a zero state over the whole history (the τ observed grids and the forecasts so far)."""
 
     def forward(self, past: Tensor, future: Tensor | None = None, samples: int = 1) -> dict:
-        static = static_map(past)
+        static = mean_static_map(past)
         history, preds = list(past.unbind(1)), []
         for _ in range(self.cfg.future):
             state = RolloutState(self.convlstm.initial_state(static), static)
@@ -102,6 +114,65 @@ def fuse_one(model: CooperativePredictor, window: Tensor, msgs: dict, geometry: 
     return pred
 
 
+def forecast_flops(model: SOGMPPredictor, past: Tensor, samples: int) -> int:
+    """FLOPs of one forecast of `past` with M samples (convolutions and matrix products)."""
+    with torch.inference_mode(), FlopCounterMode(display=False) as counter:
+        model(past, samples=samples)
+    return counter.get_total_flops()
+
+
+def forecast_call(model: SOGMPPredictor, past: Tensor, samples: int) -> Callable[[], object]:
+    @torch.inference_mode()
+    def call():
+        return model(past, samples=samples)
+
+    return call
+
+
+def interleaved_times(calls: list[Callable[[], object]], repeats: int) -> list[list[float]]:
+    """Wall times of `repeats` rounds, each timing every call once in turn (after 5 warm-up
+    rounds), so that a burst of load on a shared machine hits every variant alike."""
+    times = [[] for _ in calls]
+    for _ in range(5):
+        for fn in calls:
+            fn()
+    for _ in range(repeats):
+        for fn, out in zip(calls, times, strict=True):
+            out.extend(time_call(fn, 1, warmup=0))
+    return times
+
+
+def bench_cost(repeats: int) -> None:
+    torch.set_num_threads(COST_THREADS)
+    print(
+        f"--- cost per forecast (batch 1, tau=5, h=5), torch threads {COST_THREADS}, "
+        f"{repeats} interleaved rounds after 5 warm-up"
+    )
+    widths = {"demo": PredictorConfig.demo, "paper": PredictorConfig.paper}
+    variants, calls, flops = [], [], []
+    for (name, preset), decoder, static, m in itertools.product(
+        widths.items(), DECODERS, STATIC_MAPS, (1, SAMPLES)
+    ):
+        torch.manual_seed(0)
+        cfg = preset(decoder=decoder, static_map=static)
+        model = SOGMPPredictor(cfg).eval()
+        past = random_batch(cfg, 1, 0)["past"]
+        variants.append((name, decoder, static, m))
+        flops.append(forecast_flops(model, past, m))
+        calls.append(forecast_call(model, past, m))
+    times = interleaved_times(calls, repeats)
+    print(
+        f"{'widths':7}{'decoder':16}{'static':10}{'M':>2}{'MFLOPs':>9}"
+        f"{'median ms':>11}{'IQR ms':>15}{'min-max ms':>15}"
+    )
+    for (name, decoder, static, m), f, t in zip(variants, flops, times, strict=True):
+        q1, med, q3 = (1e3 * q for q in statistics.quantiles(t, n=4))
+        print(
+            f"{name:7}{decoder:16}{static:10}{m:>2}{f / 1e6:>9.1f}{med:>11.2f}"
+            f"{f'{q1:.2f}-{q3:.2f}':>15}{f'{1e3 * min(t):.2f}-{1e3 * max(t):.2f}':>15}"
+        )
+
+
 def bench(threads: int, repeats: int) -> None:
     torch.set_num_threads(threads)
     print(f"--- torch threads: {threads}")
@@ -150,14 +221,19 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=30)
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--cost-only", action="store_true", help="only the cost per forecast")
     args = parser.parse_args()
+    if args.repeats < 4:
+        parser.error(f"--repeats must be >= 4 for quartiles, got {args.repeats}")
     print(
         "parameters: paper "
         f"{sum(p.numel() for p in SOGMPPredictor(PredictorConfig.paper()).parameters()):,}, "
         f"demo {sum(p.numel() for p in SOGMPPredictor(PredictorConfig.demo()).parameters()):,}"
     )
-    for threads in args.threads:
-        bench(threads, args.repeats)
+    bench_cost(args.repeats)
+    if not args.cost_only:
+        for threads in args.threads:
+            bench(threads, args.repeats)
 
 
 if __name__ == "__main__":
