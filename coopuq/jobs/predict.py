@@ -27,6 +27,7 @@ from coopuq.lit.checkpoint import CHECKPOINT, load_predictor
 from coopuq.lit.evaluate import EvalConfig, evaluate_metrics, measure_bandwidth, measure_fps
 from coopuq.lit.train import TrainConfig, train_predictor, training_labels
 from coopuq.models.cooperative import CooperativePredictor
+from coopuq.models.persistence import PersistencePredictor
 from coopuq.models.sogmp import PredictorConfig
 from coopuq.pipeline.artifacts import ArtifactStore, artifact_key
 
@@ -178,6 +179,9 @@ def run(job: PredictJob) -> dict:
             }
         )
         _print_row(rows[-1])
+    if job.eval.persistence and job.fusion in PERSISTENCE:
+        rows.append(_persistence_row(job, eval_root, extra_labels))
+        _print_row(rows[-1])
     train_info = json.loads((ckpt.parent / "train.json").read_text())
     metrics = {
         "job": "predict",
@@ -199,16 +203,48 @@ def run(job: PredictJob) -> dict:
     return metrics
 
 
+# the persistence baseline of each job's mode, and its `aggregate` name in Table I's rows
+PERSISTENCE = {"none": ("none", "none"), "early": ("early", "none"), "late": ("late", "max")}
+
+
+def _persistence_row(job: PredictJob, root: Path, extra_labels: tuple[str, ...]) -> dict | None:
+    """The last observed grid held over the horizon, for the job's mode (own grids for none,
+    early-fused grids for early, the max of the warped grids for late)."""
+    fusion, aggregate = PERSISTENCE.get(job.fusion, (None, None))
+    model = PersistencePredictor(job.dataset.future, fusion, aggregate)
+    window = window_config(job, fusion, aggregate, job.eval.labels, extra_labels)
+    conditions, by_labels = evaluate_metrics(model, root, window, job.eval, split=job.eval.split)
+    return {
+        "cooperation": "persistence",
+        "aggregate": {"none": "none", "early": "early", "late": "max"}[job.fusion],
+        "decoder": None,
+        "conditions": conditions,
+        **by_labels,
+        "fps": None,
+        "bandwidth_MBps": None,
+    }
+
+
 def _print_row(row: dict) -> None:
+    """One line per variant: the paper's definitions (global SSIM, the authors' WMSE, IoU at
+    0.5) at horizon 1 and h, without delay, then the 200 ms delay and the cost."""
     c = row["conditions"]["no_delay"]
     h = len(c["ssim"]["mean"])
+
+    def at(cond: dict, key: str) -> str:
+        return f"{cond[key]['mean'][0]:.3f}/{cond[key]['mean'][-1]:.3f}"
+
+    name = row["cooperation"] + ("" if row["aggregate"] == "none" else f" {row['aggregate']}")
+    if row.get("decoder") == "direct":
+        name += " (direct)"
     line = (
-        f"{row['cooperation']:6s} {row['aggregate']:11s} SSIM@1 {c['ssim']['mean'][0]:.3f} "
-        f"SSIM@{h} {c['ssim']['mean'][-1]:.3f} IoU@1 {c['iou']['mean'][0]:.3f} "
-        f"WMSE@1 {c['wmse']['mean'][0]:.3f}"
+        f"{name:26s} @1/@{h}  SSIM {at(c, 'ssim_global')}  IoU {at(c, 'iou_authors')}  "
+        f"WMSE {at(c, 'wmse_authors')}"
     )
     if "delay" in row["conditions"]:
-        line += f" | 200 ms SSIM@1 {row['conditions']['delay']['ssim']['mean'][0]:.3f}"
-    bw = row["bandwidth_MBps"]
-    line += f" | {row['fps']:.1f} FPS" + (f", {bw:.4f} MB/s" if bw is not None else "")
+        line += f"  | 200 ms SSIM {at(row['conditions']['delay'], 'ssim_global')}"
+    if row.get("fps") is not None:
+        line += f"  | {row['fps']:.1f} FPS"
+    if row.get("bandwidth_MBps") is not None:
+        line += f", {row['bandwidth_MBps']:.4f} MB/s"
     print(line)

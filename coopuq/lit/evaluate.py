@@ -41,6 +41,7 @@ class EvalConfig:
     oracle: bool = True  # also score on true occupancy, where the data has it (simulation)
     dataset: str | None = None  # evaluate on this dataset (e.g. an imported recording)
     split: str = "test"
+    persistence: bool = True  # also score the last observed grid held (persistence rows)
 
     def __post_init__(self):
         for name in (
@@ -61,6 +62,7 @@ class EvalConfig:
             checks.integer("eval.seeds", seed, minimum=0)
         checks.choice("eval.labels", self.labels, SCORED_LABELS)
         checks.flag("eval.oracle", self.oracle)
+        checks.flag("eval.persistence", self.persistence)
         if self.dataset is not None and (not isinstance(self.dataset, str) or not self.dataset):
             raise ValueError(f"eval.dataset must be a dataset directory, got {self.dataset!r}")
         if not isinstance(self.split, str) or not self.split:
