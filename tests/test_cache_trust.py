@@ -172,7 +172,7 @@ def _tiny_job(tmp_path: Path) -> PredictJob:
     dataset = DatasetConfig(
         env=env,
         collect=CollectConfig(),
-        episodes={"train": 2, "test": 1},
+        episodes={"train": 2, "val": 1, "test": 1},
         steps=20,
         episodes_per_shard=1,
         seed=3,

@@ -75,7 +75,7 @@ def tiny_data(tmp_path_factory):
     cfg = DatasetConfig(
         env=env,
         collect=CollectConfig(),
-        episodes={"train": 1, "test": 1},
+        episodes={"train": 1, "val": 1, "test": 1},
         steps=20,
         episodes_per_shard=1,
         seed=1,
