@@ -1,8 +1,6 @@
-"""Artifacts, checkpoints, NaN handling, Table I assembly, and a smoke sweep end to end
-(slow; `tests/test_cli.py` runs a shorter one in the default suite)."""
+"""Artifacts, checkpoints, NaN handling, and a smoke sweep end to end (slow; `tests/test_cli.py`
+runs a shorter one in the default suite; Table I's layout: `tests/test_table1.py`)."""
 
-import csv
-import io
 import json
 import subprocess
 import sys
@@ -22,7 +20,6 @@ from coopuq.lit.train import TrainConfig, train_predictor
 from coopuq.models.cooperative import CooperativePredictor
 from coopuq.models.sogmp import PredictorConfig
 from coopuq.pipeline.artifacts import ArtifactStore, artifact_key
-from coopuq.report.table1 import csv_text, latex, markdown, rows
 from coopuq.sim.scenarios import load_scenario
 
 
@@ -148,60 +145,6 @@ def test_nan_loss_stops_training_with_a_message(tiny_data, tmp_path, monkeypatch
     monkeypatch.setattr(sogmp.SOGMPPredictor, "forward", poisoned)
     with pytest.raises(NonFiniteLossError, match="training loss became nan at step 0"):
         _train(tiny_data, tmp_path / "nan")
-
-
-def _fake_job(fusion, aggregate, ssim, seed=0):
-    cond = {
-        m: {"mean": [v, v - 0.05], "std": [0.0, 0.0]}
-        for m, v in (("ssim", ssim), ("wmse", 0.1), ("iou", ssim - 0.2))
-    }
-    conds = {"no_delay": cond}
-    if fusion != "none":
-        conds |= {"delay": cond, "noise": cond}
-    return {
-        "job": "predict",
-        "fusion": fusion,
-        "seed": seed,
-        "rows": [
-            {
-                "cooperation": fusion,
-                "aggregate": aggregate,
-                "conditions": conds,
-                "fps": 50.0,
-                "fps_std": 1.0,
-                "bandwidth_MBps": None if fusion == "none" else 0.01,
-            }
-        ],
-    }
-
-
-def test_table1_rows_order_paper_columns_and_seed_std():
-    jobs = [
-        _fake_job("early", "none", 0.8),
-        _fake_job("none", "none", 0.7),
-        _fake_job("none", "none", 0.6, seed=1),
-        _fake_job("late", "max", 0.75),
-    ]
-    table = rows(jobs)
-    assert [(r["fusion"], r["horizon"]) for r in table] == [
-        ("none", 1),
-        ("none", 2),
-        ("late", 1),
-        ("late", 2),
-        ("early", 1),
-        ("early", 2),
-    ]
-    none1 = table[0]
-    assert none1["ours"]["ssim"][0] == pytest.approx(0.65)
-    assert none1["ours"]["ssim"][1] == pytest.approx(0.0707106, rel=1e-4)  # std over 2 jobs
-    assert none1["paper"]["ssim"] == (0.73, 0.00)
-    md = markdown(table)
-    assert "| SOGMP++ | No cooperation | 1 | 0.65 ± 0.07 | 0.73 |" in md
-    parsed = list(csv.DictReader(io.StringIO(csv_text(table))))
-    assert parsed[4]["fusion"] == "early" and float(parsed[4]["ssim"]) == pytest.approx(0.8)
-    assert parsed[4]["ssim_paper"] == "0.9"
-    tex = latex(table)
-    assert r"\toprule" in tex and "0.80 (0.90)" in tex
 
 
 @pytest.mark.slow

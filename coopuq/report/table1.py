@@ -1,15 +1,25 @@
 """Table I (OGM prediction under cooperation settings) from a sweep directory.
 
-Every prediction job writes `metrics.json` with one row per evaluated variant (fusion mode and
-aggregate) holding per-horizon SSIM, WMSE and IoU for each evaluation condition (mean and std
-over evaluation seeds), the measured bandwidth and FPS. This module merges the jobs of a sweep
-into one table with the paper's figures beside ours, as Markdown, CSV and LaTeX.
+Every prediction job writes `metrics.json`:
+
+    {"job": "predict", "fusion": ..., "labels": "fused_scans", "rows": [
+        {"cooperation": "none" | "early" | "late" | "middle" | "persistence",
+         "aggregate": "none" | "max" | "uncertainty" | "early",
+         "decoder": "autoregressive" | "direct" | null,
+         "conditions": {"no_delay" | "delay" | "noise": {metric: {"mean": [h], "std": [h]}}},
+         "oracle": {metric: {"mean": [h], "std": [h]}},   # optional: scored on true occupancy
+         "fps": float, "fps_spread": [lo, hi],             # optional spread (older: fps_std)
+         "bandwidth_MBps": float | null}, ...]}
+
+This module merges the jobs of a sweep into table rows, one per (cooperation, aggregate,
+decoder, labels) and horizon (1 and h), averaging over jobs that repeat a row (training
+seeds), with the paper's figures beside ours; `coopuq.report.table1_formats` writes them as
+Markdown, CSV and LaTeX. Files without `decoder`, `labels`, `oracle` or `fps_spread` (written
+before those fields) still load: the missing parts are shown as not measured.
 """
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import math
 from pathlib import Path
@@ -17,18 +27,10 @@ from pathlib import Path
 from coopuq.io import write_text_atomic
 from coopuq.report.paper import METHOD_NAMES, ORDER, TABLE1
 
-CONDITIONS = (("no_delay", ""), ("delay", "_delay"), ("noise", "_noise"))
-COLUMNS = [
-    ("ssim", "SSIM ↑"),
-    ("ssim_delay", "SSIM 200 ms ↑"),
-    ("ssim_noise", "SSIM noise ↑"),
-    ("wmse", "WMSE ↓"),
-    ("wmse_delay", "WMSE 200 ms ↓"),
-    ("iou", "IoU ↑"),
-    ("iou_delay", "IoU 200 ms ↑"),
-    ("bandwidth", "Bandwidth MB/s ↓"),
-    ("fps", "FPS ↑"),
-]
+CONDITIONS = ("no_delay", "delay", "noise")
+DECODER_ORDER = ("autoregressive", "direct", None)
+
+Cell = tuple[float, float | None]  # mean, std (None: not known)
 
 
 def _read_metrics(path: Path) -> dict:
@@ -57,149 +59,170 @@ def collect(sweep_dir: Path) -> list[dict]:
     return out
 
 
-def _cell(values: list[tuple[float, float | None]]) -> tuple[float, float | None]:
-    """Mean over jobs (seeds) of per-job means; std across jobs if several, else the job's."""
-    means = [m for m, _ in values if m is not None and not math.isnan(m)]
-    if not means:
+def _number(value) -> float | None:
+    """A finite float, or None for a missing or NaN value."""
+    if value is None:
+        return None
+    value = float(value)
+    return None if math.isnan(value) else value
+
+
+def _cell(values: list[Cell]) -> Cell:
+    """Mean over jobs (seeds) of per-job means; std across jobs if several, else the job's
+    own std (over its evaluation seeds). (NaN, None) when no job has the value."""
+    kept = [(m, s) for m, s in values if m is not None]
+    if not kept:
         return (math.nan, None)
+    means = [m for m, _ in kept]
     mean = sum(means) / len(means)
     if len(means) > 1:
         std = math.sqrt(sum((m - mean) ** 2 for m in means) / (len(means) - 1))
     else:
-        std = values[0][1]
+        std = kept[0][1]
     return mean, std
 
 
+def _step(block: dict, metric: str, h: int) -> Cell:
+    """(mean, std) of `metric` at horizon step h (1-based) from a {metric: {"mean", "std"}}."""
+    entry = block[metric]
+    std = entry.get("std")
+    return _number(entry["mean"][h - 1]), None if std is None else _number(std[h - 1])
+
+
+def _metrics(blocks: list[dict]) -> list[str]:
+    """Metric names in the order they first appear (the order the jobs wrote them)."""
+    seen: dict[str, None] = {}
+    for block in blocks:
+        seen.update(dict.fromkeys(block))
+    return list(seen)
+
+
+def _scores(blocks: list[dict], h: int) -> dict[str, Cell]:
+    """{metric: cell at step h} merged over the jobs' blocks of one condition."""
+    return {
+        metric: _cell([_step(b, metric, h) for b in blocks if metric in b])
+        for metric in _metrics(blocks)
+    }
+
+
+def _fps(variants: list[dict]) -> tuple[float, float | None, float | None]:
+    """(value, lo, hi): the mean of the jobs' FPS and the widest (lo, hi) spread any gave."""
+    values = [v for v in (_number(x.get("fps")) for x in variants) if v is not None]
+    spreads = [x["fps_spread"] for x in variants if x.get("fps_spread") is not None]
+    if not values:
+        return (math.nan, None, None)
+    value = sum(values) / len(values)
+    if not spreads:
+        return (value, None, None)
+    return (value, min(float(s[0]) for s in spreads), max(float(s[1]) for s in spreads))
+
+
+def _horizon(variant: dict) -> int:
+    block = variant["conditions"]["no_delay"]
+    return len(next(iter(block.values()))["mean"])
+
+
+def _order(key: tuple) -> tuple:
+    coop, agg, decoder, labels = key
+    pair = (coop, agg)
+    return (
+        ORDER.index(pair) if pair in ORDER else len(ORDER),
+        pair,
+        DECODER_ORDER.index(decoder) if decoder in DECODER_ORDER else len(DECODER_ORDER),
+        str(decoder),
+        str(labels),
+    )
+
+
+def _names(key: tuple, decoders: set, labels: set) -> tuple[str, str]:
+    """(method, cooperation) of a row; the decoder (labels) joins the name only where the table
+    holds more than one, so rows of one mode stay apart and a uniform table stays short."""
+    coop, agg, decoder, label = key
+    method, name = METHOD_NAMES.get((coop, agg), ("Ours", f"{coop} ({agg})"))
+    if len(decoders) > 1 and decoder is not None:
+        name += f" ({decoder})"
+    if len(labels) > 1:
+        name += f" [{label or 'labels not recorded'}]"
+    return method, name
+
+
 def rows(jobs: list[dict]) -> list[dict]:
-    """Table rows: one per (cooperation, aggregate, horizon) with our and the paper's values."""
+    """Table rows, one per (cooperation, aggregate, decoder, labels) and horizon in (1, h).
+
+    Each row: method, cooperation (display names), fusion, aggregate, decoder, labels, horizon,
+    seeds (jobs merged), ours {condition: {metric: (mean, std)}}, oracle {metric: (mean, std)}
+    (empty without oracle scores), bandwidth (mean, std), fps (value, lo, hi), paper (the
+    paper's figures for this row and horizon, `coopuq.report.paper.TABLE1`; empty if none).
+    """
     grouped: dict[tuple, list[dict]] = {}
     for job in jobs:
         for variant in job["rows"]:
-            grouped.setdefault((variant["cooperation"], variant["aggregate"]), []).append(variant)
+            key = (
+                variant["cooperation"],
+                variant["aggregate"],
+                variant.get("decoder"),
+                job.get("labels"),
+            )
+            grouped.setdefault(key, []).append(variant)
+    decoders = {k[2] for k in grouped}
+    labels = {k[3] for k in grouped}
     table = []
-    for key in sorted(grouped, key=lambda k: ORDER.index(k) if k in ORDER else len(ORDER)):
+    for key in sorted(grouped, key=_order):
         variants = grouped[key]
-        horizon = len(variants[0]["conditions"]["no_delay"]["ssim"]["mean"])
-        for h in sorted({1, horizon}):
+        method, name = _names(key, decoders, labels)
+        for h in sorted({1, _horizon(variants[0])}):
             ours = {}
-            for cond, suffix in CONDITIONS:
-                for metric in ("ssim", "wmse", "iou"):
-                    vals = []
-                    for v in variants:
-                        c = v["conditions"].get(cond)
-                        if c is not None:
-                            vals.append((c[metric]["mean"][h - 1], c[metric]["std"][h - 1]))
-                    ours[metric + suffix] = _cell(vals) if vals else (math.nan, None)
-            ours["bandwidth"] = _cell([(v.get("bandwidth_MBps"), None) for v in variants])
-            ours["fps"] = _cell([(v.get("fps"), v.get("fps_std")) for v in variants])
-            method, coop = METHOD_NAMES.get(key, ("Ours", f"{key[0]} ({key[1]})"))
+            for cond in CONDITIONS:
+                blocks = [v["conditions"][cond] for v in variants if cond in v["conditions"]]
+                if blocks:
+                    ours[cond] = _scores(blocks, h)
+            oracle_blocks = [v["oracle"] for v in variants if v.get("oracle")]
             table.append(
                 {
                     "method": method,
-                    "cooperation": coop,
+                    "cooperation": name,
                     "fusion": key[0],
                     "aggregate": key[1],
+                    "decoder": key[2],
+                    "labels": key[3],
                     "horizon": h,
                     "seeds": len(variants),
                     "ours": ours,
-                    "paper": TABLE1.get(key, {}).get(h, {}),
+                    "oracle": _scores(oracle_blocks, h) if oracle_blocks else {},
+                    "bandwidth": _cell(
+                        [(_number(v.get("bandwidth_MBps")), None) for v in variants]
+                    ),
+                    "fps": _fps(variants),
+                    "paper": TABLE1.get(key[:2], {}).get(h, {}),
                 }
             )
     return table
 
 
-def _fmt(value: tuple[float, float | None] | None, digits: int = 2) -> str:
-    if value is None or value[0] is None or math.isnan(value[0]):
-        return "–"
-    mean, std = value
-    if std is None or std == 0:
-        return f"{mean:.{digits}f}"
-    return f"{mean:.{digits}f} ± {std:.{digits}f}"
-
-
-def _digits(col: str) -> int:
-    return 1 if col == "fps" else (3 if col == "bandwidth" else 2)
-
-
-def markdown(table: list[dict]) -> str:
-    head = ["Method", "Cooperation", "Horizon"]
-    for _col, name in COLUMNS:
-        head += [name, f"{name.split(' ↑')[0].split(' ↓')[0]} (paper)"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for r in table:
-        cells = [r["method"], r["cooperation"], str(r["horizon"])]
-        for col, _ in COLUMNS:
-            cells += [
-                _fmt(r["ours"].get(col), _digits(col)),
-                _fmt(r["paper"].get(col), _digits(col)),
-            ]
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
-
-
-def csv_text(table: list[dict]) -> str:
-    buf = io.StringIO()
-    writer = csv.writer(buf)
-    head = ["method", "cooperation", "fusion", "aggregate", "horizon", "seeds"]
-    for col, _ in COLUMNS:
-        head += [col, f"{col}_std", f"{col}_paper"]
-    writer.writerow(head)
-    for r in table:
-        row = [r["method"], r["cooperation"], r["fusion"], r["aggregate"], r["horizon"], r["seeds"]]
-        for col, _ in COLUMNS:
-            mean, std = r["ours"].get(col, (math.nan, None))
-            paper = r["paper"].get(col, (None, None))[0]
-            row += [
-                f"{mean:.6g}",
-                "" if std is None else f"{std:.6g}",
-                "" if paper is None else paper,
-            ]
-        writer.writerow(row)
-    return buf.getvalue()
-
-
-def latex(table: list[dict]) -> str:
-    cols = ["ssim", "ssim_delay", "wmse", "wmse_delay", "iou", "iou_delay", "bandwidth", "fps"]
-    names = ["SSIM", "SSIM 200ms", "WMSE", "WMSE 200ms", "IoU", "IoU 200ms", "MB/s", "FPS"]
-    lines = [
-        r"\begin{tabular}{ll c " + "c" * len(cols) + "}",
-        r"\toprule",
-        "Method & Cooperation & $h$ & " + " & ".join(names) + r" \\",
-        r"\midrule",
-    ]
-    for r in table:
-        cells = [r["method"], r["cooperation"], str(r["horizon"])]
-        for col in cols:
-            ours = _fmt(r["ours"].get(col), _digits(col)).replace("±", r"$\pm$")
-            paper = r["paper"].get(col)
-            cells.append(ours + (f" ({_fmt(paper, _digits(col))})" if paper else ""))
-        lines.append(" & ".join(cells).replace("–", "--") + r" \\")
-    lines += [
-        r"\bottomrule",
-        r"\end{tabular}",
-        "% ours (paper); paper figures from the CoopUQ paper's Table I",
-    ]
-    return "\n".join(lines) + "\n"
-
-
 def write_table1(sweep_dir: Path) -> list[Path]:
-    """Write table1.{md,csv,tex} into `sweep_dir`; returns the paths (empty if no jobs)."""
+    """Write table1.{md,csv,tex} into `sweep_dir` (and table1_oracle.tex where rows have
+    oracle scores); returns the paths (empty if the sweep has no prediction jobs)."""
+    from coopuq.report.table1_formats import csv_text, latex, latex_oracle, markdown
+
     sweep_dir = Path(sweep_dir)
     jobs = collect(sweep_dir)
     if not jobs:
         return []
     try:
         table = rows(jobs)
-    except (KeyError, TypeError, IndexError) as err:
+    except (KeyError, TypeError, IndexError, ValueError, StopIteration) as err:
         raise ValueError(
             f"{sweep_dir}: a predict job's metrics.json has an unexpected layout "
             f"({type(err).__name__}: {err})"
         ) from None
-    paths = []
-    for name, text in (
+    files = [
         ("table1.md", markdown(table)),
         ("table1.csv", csv_text(table)),
         ("table1.tex", latex(table)),
-    ):
-        paths.append(write_text_atomic(sweep_dir / name, text, owner="report"))
-    return paths
+    ]
+    oracle = sweep_dir / "table1_oracle.tex"
+    if any(r["oracle"] for r in table):
+        files.append((oracle.name, latex_oracle(table)))
+    else:
+        oracle.unlink(missing_ok=True)  # an earlier run's, which these jobs would contradict
+    return [write_text_atomic(sweep_dir / name, text, owner="report") for name, text in files]
