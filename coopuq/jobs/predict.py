@@ -135,15 +135,15 @@ def run(job: PredictJob) -> dict:
         model.eval()
         window = window_config(job, job.fusion, aggregate)
         conditions = evaluate_metrics(model, ds_dir, window, job.eval)
-        fps, fps_std = measure_fps(model, ds_dir, window, job.eval)
+        fps, fps_spread = measure_fps(model, ds_dir, window, job.eval)
         bandwidth = measure_bandwidth(model, ds_dir, window, aggregate, job.eval)
         rows.append(
             {
                 "cooperation": job.fusion,
                 "aggregate": aggregate,
                 "conditions": conditions,
-                "fps": fps,
-                "fps_std": fps_std,
+                "fps": fps,  # median over timed repeats
+                "fps_spread": list(fps_spread),  # (min, max) over them
                 "bandwidth_MBps": bandwidth,
             }
         )

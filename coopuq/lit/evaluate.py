@@ -8,6 +8,7 @@ subset, the VAE samples and the noise depend on it); we report mean and std over
 from __future__ import annotations
 
 import dataclasses
+import gc
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,8 +33,9 @@ class EvalConfig:
     delay: int = 2  # steps: the paper's 200 ms
     pose_noise: float = 0.1  # m
     heading_noise: float = 0.02  # rad
-    fps_windows: int = 40
-    fps_repeats: int = 3
+    fps_windows: int = 40  # test windows forecast in each FPS repeat
+    fps_repeats: int = 5  # timed repeats: FPS is their median, reported with (min, max)
+    fps_warmup: int = 1  # untimed passes over the same windows before timing
     bandwidth_steps: int = 100
 
     def __post_init__(self):
@@ -46,6 +48,7 @@ class EvalConfig:
             "bandwidth_steps",
         ):
             checks.integer(f"eval.{name}", getattr(self, name), minimum=1)
+        checks.integer("eval.fps_warmup", self.fps_warmup, minimum=0)
         checks.integer("eval.delay", self.delay, minimum=0)
         for name in ("pose_noise", "heading_noise"):
             checks.number(f"eval.{name}", getattr(self, name))
@@ -103,26 +106,60 @@ def evaluate_metrics(
     return results
 
 
+def fps_summary(rates: list[float]) -> tuple[float, tuple[float, float]]:
+    """The median of per-repeat rates (forecasts per second) and their (min, max) spread."""
+    if not rates:
+        raise ValueError("fps_summary needs at least one timed repeat")
+    return float(np.median(rates)), (float(min(rates)), float(max(rates)))
+
+
+def _synchronize(model: torch.nn.Module) -> None:
+    """Wait for queued GPU work, so a timer read after it counts the work (no-op on CPU)."""
+    device = next(model.parameters(), torch.empty(0)).device
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+
+
 @torch.inference_mode()
 def measure_fps(
     model: CooperativePredictor, root: Path, window: WindowConfig, cfg: EvalConfig
-) -> tuple[float, float]:
+) -> tuple[float, tuple[float, float]]:
     """Forecasts per second for one window at a time, preprocessing (window building) and
     fusion included; all robots' forecasts of a cooperative forecast are computed here, so
-    this is the cost of the whole cooperative forecast. Mean and std over repeats."""
+    this is the cost of the whole cooperative forecast.
+
+    The same `fps_windows` test windows are forecast `fps_warmup` times untimed (numba's
+    first compilation, the episode cache, allocator growth), then `fps_repeats` times timed
+    with the garbage collector paused, on the torch thread count the caller fixed (the
+    prediction job sets `threads`). Returns the median rate over repeats and the (min, max)
+    of the repeats: a busy machine shows as a wide spread, not as a different median.
+    """
     model.eval()
     ds = WindowDataset(root, "test", dataclasses.replace(window, delay=0, max_delay=None))
     picks = np.random.default_rng(0).permutation(len(ds))[: cfg.fps_windows].tolist()
-    for k in picks[:3]:  # warm-up
-        model({key: v[None] for key, v in ds[k].items()}, samples=cfg.samples)
-    rates = []
-    for _ in range(cfg.fps_repeats):
-        t0 = time.perf_counter()
+
+    def forecast_all() -> None:
         for k in picks:
-            item = ds[k]
-            model({key: v[None] for key, v in item.items()}, samples=cfg.samples)
-        rates.append(len(picks) / (time.perf_counter() - t0))
-    return float(np.mean(rates)), float(np.std(rates, ddof=1) if len(rates) > 1 else 0.0)
+            model({key: v[None] for key, v in ds[k].items()}, samples=cfg.samples)
+        _synchronize(model)
+
+    for _ in range(cfg.fps_warmup):
+        forecast_all()
+    threads = torch.get_num_threads()
+    rates = []
+    collecting = gc.isenabled()
+    gc.disable()
+    try:
+        for _ in range(cfg.fps_repeats):
+            t0 = time.perf_counter()
+            forecast_all()
+            rates.append(len(picks) / (time.perf_counter() - t0))
+    finally:
+        if collecting:
+            gc.enable()
+    if torch.get_num_threads() != threads:
+        raise RuntimeError(f"torch's thread count changed while timing ({threads} before)")
+    return fps_summary(rates)
 
 
 @torch.inference_mode()
