@@ -1,4 +1,5 @@
-"""Fig. 4-style panel: ground truth, forecast without and with cooperation, uncertainty."""
+"""Fig. 4-style panel from a sweep: one test window's ground truth, forecasts without and with
+cooperation, and their uncertainty (drawn by `coopuq.report.fig4_panel`)."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ from coopuq.jobs.predict import TRAINED_AS
 from coopuq.lit.checkpoint import load_predictor
 from coopuq.models.cooperative import CooperativePredictor
 from coopuq.models.sogmp import PredictorConfig
+from coopuq.report.fig4_panel import Fig4Column, fig4_figure
 from coopuq.report.table1 import collect
 
 
@@ -43,11 +45,6 @@ def fig4(
     seed: int = 0,
 ) -> Path:
     """Render the panel for one test window (chosen automatically when `window` is None)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     root = Path(coop_job["dataset"])
     cfg_none = PredictorConfig(**none_job["predictor"])
     cfg_coop = PredictorConfig(**coop_job["predictor"])
@@ -73,33 +70,34 @@ def fig4(
     b = coop({key: v[None] for key, v in shared[k].items()}, samples=samples)
     item = shared[k]
     steps = sorted({0, future - 1})
-    panels = [
-        ("past input (t, fused)" if fusion == "early" else "past input (t)", item["past"][-1]),
-        *[(f"ground truth t+{s + 1}", item["future"][s]) for s in steps],
-        *[(f"no cooperation t+{s + 1}", a["pred"][0, s]) for s in steps],
-        *[(f"{fusion} + {aggregate} t+{s + 1}", b["pred"][0, s]) for s in steps],
-        *[(f"uncertainty (coop) t+{s + 1}", b["uncertainty"][0, s]) for s in steps],
-        *[(f"uncertainty (none) t+{s + 1}", a["uncertainty"][0, s]) for s in steps],
+
+    def column(title: str, kind: str, maps) -> Fig4Column:
+        return Fig4Column(title, kind, [np.asarray(maps[s]) for s in steps])
+
+    columns = [
+        column("ground truth", "occupancy", item["future"]),
+        column("no cooperation", "occupancy", a["pred"][0]),
+        column(f"{fusion} + {aggregate}", "occupancy", b["pred"][0]),
+        column("uncertainty, none", "uncertainty", a["uncertainty"][0]),
+        column(f"uncertainty, {fusion}", "uncertainty", b["uncertainty"][0]),
     ]
-    cols = 1 + len(steps)
-    rows = int(np.ceil(len(panels) / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(3 * cols, 3 * rows))
-    for ax in axes.ravel():
-        ax.axis("off")
-    for ax, (title, grid) in zip(axes.ravel(), panels, strict=False):
-        cmap = "magma" if title.startswith("uncertainty") else "gray_r"
-        ax.imshow(np.asarray(grid), origin="lower", cmap=cmap, vmin=0, vmax=1)
-        ax.plot([grid.shape[1] / 2 - 0.5], [grid.shape[0] / 2 - 0.5], "r^", ms=6)
-        ax.set_title(title, fontsize=9)
     s, e, i, t = (int(v) for v in item["index"])
-    fig.suptitle(
-        f"test window {k} (shard {s}, episode {e}, robot {i}, t = {t / 10:.1f} s); "
-        "ego robot at the centre, x forward to the right"
+    res = shared.cfg.resolution
+    size = item["past"].shape[-1] * res
+    fig = fig4_figure(
+        "past input at t, fused" if fusion == "early" else "past input at t (own scan)",
+        np.asarray(item["past"][-1]),
+        steps,
+        columns,
+        res,
+        f"test window {k} (shard {s}, episode {e}, robot {i}, t = {t / 10:.1f} s): "
+        f"{size:g} m × {size:g} m around the ego robot (red triangle, pointing forward, +x)",
     )
-    fig.tight_layout()
     out = Path(out)
     with atomic_write(out, owner="report") as tmp:
         fig.savefig(tmp, dpi=110, format="png")
+    import matplotlib.pyplot as plt  # after fig4_figure chose the Agg backend
+
     plt.close(fig)
     return out
 
