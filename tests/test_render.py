@@ -13,6 +13,10 @@ from PIL import Image
 
 from coopuq.sim.render import (
     FLOOR_COLOR,
+    LEG_COLOR,
+    LEGEND,
+    LEGEND_MIN_PX,
+    MIN_LABEL_PX,
     OBSTACLE_FILL,
     ROBOT_COLORS,
     WALL_COLOR,
@@ -21,6 +25,7 @@ from coopuq.sim.render import (
     save_png,
     world_to_pixel,
 )
+from coopuq.sim.render_draw import HUMAN_FILL, blend, font_size
 
 SIZE = 320  # small frames keep the suite fast; layout and colours do not depend on it
 TOL = 8  # per-channel tolerance for LANCZOS ringing near edges
@@ -262,3 +267,87 @@ def test_failed_episode_keeps_the_previous_file(tmp_path: Path) -> None:
         save_episode(states, path, size_px=SIZE)
     assert path.read_bytes() == before
     assert [p.name for p in tmp_path.iterdir()] == ["ep.gif"]
+
+
+# ---------------------------------------------------------------------------------------------
+# Legend, label size, goal lines (frames at the episodes job's default size)
+
+DEFAULT = 480  # EpisodesJob's scale.render_size
+
+
+@pytest.fixture(scope="module")
+def legend_frame(state: dict[str, Any]) -> np.ndarray:
+    return render_frame(state, size_px=DEFAULT)
+
+
+def _legend_band(img: np.ndarray, state: dict[str, Any], size: int = DEFAULT) -> np.ndarray:
+    """The rows below the arena's bottom wall."""
+    bottom_row, _ = world_to_pixel(state, np.array([0.0, 0.0]), size)
+    return img[int(bottom_row) + 6 :]
+
+
+def test_a_legend_below_the_arena_shows_each_mark(
+    legend_frame: np.ndarray, state: dict[str, Any]
+) -> None:
+    assert legend_frame.shape[1] == DEFAULT  # the legend fits without shrinking the arena
+    band = _legend_band(legend_frame, state).astype(int)
+    for color in (ROBOT_COLORS[0], OBSTACLE_FILL, HUMAN_FILL, LEG_COLOR):
+        assert np.any(np.all(np.abs(band - np.array(color)) <= 6, axis=-1)), color
+    assert [e.text for e in LEGEND if e.mark == "goal_line"] == [
+        "straight line to goal, not the path"
+    ]
+    # the layout with the legend places world points where render_frame draws them
+    for i, (x, y, _) in enumerate(state["robots"]["pose"]):
+        row, col = world_to_pixel(state, np.array([x, y]), DEFAULT)
+        assert close_to(legend_frame[int(row), int(col)].astype(int), ROBOT_COLORS[i])
+
+
+def test_the_legend_is_optional_and_off_by_default_on_small_frames(state: dict[str, Any]) -> None:
+    assert LEGEND_MIN_PX == DEFAULT
+    small = render_frame(state, size_px=SIZE)
+    forced = render_frame(state, size_px=SIZE, legend=True)
+    assert forced.shape[1] == SIZE and forced.shape[0] > small.shape[0]
+    without = render_frame(state, size_px=DEFAULT, legend=False)
+    assert without.shape[0] < render_frame(state, size_px=DEFAULT).shape[0]
+    np.testing.assert_array_equal(render_frame(state, size_px=SIZE, legend=False), small)
+
+
+def _row_span(mask: np.ndarray) -> int:
+    rows = np.flatnonzero(np.any(mask, axis=1))
+    return int(rows.max() - rows.min() + 1)
+
+
+def test_labels_are_at_least_12_px_at_the_default_size() -> None:
+    assert font_size(DEFAULT) >= MIN_LABEL_PX == 12 and font_size(640) == 16
+    done = make_state(active=np.array([False, True]), event=["collision", None])
+    img = render_frame(done, size_px=DEFAULT, legend=False).astype(int)
+    top_row, _ = world_to_pixel(done, np.array([0.0, 8.0]), DEFAULT, legend=False)
+    header = img[: int(top_row) - 6]  # above the top wall: "t = 1.5 s   step 15"
+    # 12 px type: 12 rows from the top of 't' to the bottom of the digits (10 px type: 10)
+    assert _row_span(np.all(header < 90, axis=-1)) >= 11
+    # the event label beside robot 0 at (2, 2), in a darker shade of its red
+    row, col = (int(v) for v in world_to_pixel(done, np.array([2.0, 2.0]), DEFAULT, False))
+    around = img[row - 40 : row, col : col + 100]
+    label = np.all(np.abs(around - np.array(blend(ROBOT_COLORS[0], (0, 0, 0), 0.3))) <= 40, axis=-1)
+    assert _row_span(label) >= 9  # "collision": 9 rows at 12 px, 8 at 10 or 11 px
+
+
+def test_goal_lines_are_dashed(state: dict[str, Any]) -> None:
+    img = render_frame(state, size_px=DEFAULT, show_lidar=False).astype(int)
+    start, goal = state["robots"]["pose"][1, :2], state["robots"]["goal"][1]  # along y = 6.8
+    ts = np.linspace(0.15, 0.85, 200)
+    on_line = [
+        not close_to(pixel_at(img, state, start + t * (goal - start)), FLOOR_COLOR, tol=6)
+        for t in ts
+    ]
+    changes = int(np.sum(np.diff(on_line) != 0))
+    assert any(on_line) and changes >= 10  # dash, gap, dash, ...
+
+
+def pixel_at(img: np.ndarray, state: dict[str, Any], xy: np.ndarray) -> np.ndarray:
+    row, col = world_to_pixel(state, np.asarray(xy), DEFAULT)
+    return img[int(row), int(col)]
+
+
+def test_rendering_is_deterministic(state: dict[str, Any], legend_frame: np.ndarray) -> None:
+    np.testing.assert_array_equal(render_frame(state, size_px=DEFAULT), legend_frame)
