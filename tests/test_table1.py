@@ -140,7 +140,7 @@ def test_legend_and_oracle_table(new_schema):
     legend = md.split("\n\n")[1]
     assert "**ours (paper)**" in legend
     assert "Labels: `fused_scans`, fused future scans" in legend
-    assert "`ssim_authors`" in legend and "`iou`" in legend and "[min–max]" in legend
+    assert "`ssim_authors`" in legend and "`iou`" in legend and "[their min–max]" in legend
     assert "Decoder: named in each row" in legend
     assert "Scored on true occupancy (oracle labels), no delay:" in md
     oracle = md.split("Scored on true occupancy")[1]

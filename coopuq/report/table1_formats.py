@@ -175,7 +175,8 @@ def legend(table: list[dict]) -> list[str]:
         "(`wmse`), IoU ours = cells ≥ 0.5, maps with an empty union left out (`iou`).",
         "- 200 ms: the neighbours' data 2 steps old; noise: localisation noise on the shared "
         "poses. MB/s: what one robot sends at 10 Hz. FPS: whole cooperative forecasts per "
-        "second, one window at a time, median over timed repeats after a warm-up [min–max].",
+        "second, one window at a time, the median over timed repeats after a warm-up "
+        "[their min–max] (a job without `fps_spread` recorded the mean of its repeats).",
     ]
     if decoders:
         decoder_text = _one(decoders, lambda d: f"{d} (every model)", "named in each row")
