@@ -164,7 +164,7 @@ def run(job: PredictJob) -> dict:
         conditions, by_labels = evaluate_metrics(
             model, eval_root, window, job.eval, split=job.eval.split
         )
-        fps, fps_std = measure_fps(model, eval_root, window, job.eval)
+        fps, fps_spread = measure_fps(model, eval_root, window, job.eval)
         bandwidth = measure_bandwidth(model, eval_root, window, aggregate, job.eval)
         rows.append(
             {
@@ -173,8 +173,8 @@ def run(job: PredictJob) -> dict:
                 "decoder": getattr(job.predictor, "decoder", "autoregressive"),
                 "conditions": conditions,
                 **by_labels,
-                "fps": fps,
-                "fps_std": fps_std,
+                "fps": fps,  # median over timed repeats
+                "fps_spread": list(fps_spread),  # (min, max) over them
                 "bandwidth_MBps": bandwidth,
             }
         )
