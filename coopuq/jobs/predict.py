@@ -227,7 +227,7 @@ def _persistence_row(job: PredictJob, root: Path, extra_labels: tuple[str, ...])
 
 def _print_row(row: dict) -> None:
     """One line per variant: the paper's definitions (global SSIM, the authors' WMSE, IoU at
-    0.5) at horizon 1 and h, without delay, then the 200 ms delay and the cost."""
+    0.5, as Table I's paper columns) at horizon 1 and h, without delay, then the 200 ms delay and the cost."""
     c = row["conditions"]["no_delay"]
     h = len(c["ssim"]["mean"])
 
@@ -238,11 +238,11 @@ def _print_row(row: dict) -> None:
     if row.get("decoder") == "direct":
         name += " (direct)"
     line = (
-        f"{name:26s} @1/@{h}  SSIM {at(c, 'ssim_global')}  IoU {at(c, 'iou_authors')}  "
+        f"{name:26s} @1/@{h}  SSIM {at(c, 'ssim_authors')}  IoU {at(c, 'iou_authors')}  "
         f"WMSE {at(c, 'wmse_authors')}"
     )
     if "delay" in row["conditions"]:
-        line += f"  | 200 ms SSIM {at(row['conditions']['delay'], 'ssim_global')}"
+        line += f"  | 200 ms SSIM {at(row['conditions']['delay'], 'ssim_authors')}"
     if row.get("fps") is not None:
         line += f"  | {row['fps']:.1f} FPS"
     if row.get("bandwidth_MBps") is not None:
