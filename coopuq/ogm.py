@@ -21,10 +21,12 @@ __all__ = [
     "GRID_RESOLUTION",
     "GRID_SIZE",
     "GroundTruthRasterizer",
+    "beam_directions",
     "cell_centers",
     "ground_truth_for_episode",
     "point_cells",
     "rasterize",
+    "rasterize_scans",
     "scan_grid",
     "scan_to_points",
     "warp_grid",
@@ -61,24 +63,31 @@ def point_cells(
 
 
 @numba.njit(cache=True)
+def _mark(grid: np.ndarray, x: float, y: float, inv: float) -> None:
+    """Set the cell of ego-frame point (x, y) in grid (S, S) to 1 if the point is on it: the one
+    cell rule every rasteriser here uses (module docstring)."""
+    size = grid.shape[0]
+    half = size // 2
+    u = math.floor(x * inv) + half
+    v = math.floor(y * inv) + half
+    # Written as comparisons that NaN fails, before any int conversion.
+    if u >= 0 and u < size and v >= 0 and v < size:
+        grid[int(v), int(u)] = 1.0
+
+
+@numba.njit(cache=True)
 def _rasterize_kernel(
     points: np.ndarray, mask: np.ndarray, use_mask: bool, res: float, out: np.ndarray
 ) -> None:
     """Set out[n, row, col] = 1 for each point of points (N, P, 2) inside the grid; out is
     (N, S, S) float32 and zero on entry; mask (N, P) is read only when use_mask."""
-    size = out.shape[1]
-    half = size // 2
     inv = 1.0 / res
     for n in range(points.shape[0]):
         grid = out[n]
         for p in range(points.shape[1]):
             if use_mask and not mask[n, p]:
                 continue
-            u = math.floor(points[n, p, 0] * inv) + half
-            v = math.floor(points[n, p, 1] * inv) + half
-            # Written as comparisons that NaN fails, before any int conversion.
-            if u >= 0 and u < size and v >= 0 and v < size:
-                grid[int(v), int(u)] = 1.0
+            _mark(grid, points[n, p, 0], points[n, p, 1], inv)
 
 
 def rasterize(
@@ -144,6 +153,108 @@ def scan_grid(
     """Own-frame hit grid of scans (..., B) at beam angles (B,) → (..., size, size) float32."""
     points, valid = scan_to_points(ranges, angles, max_range)
     return rasterize(points, size, resolution, mask=valid)
+
+
+def beam_directions(angles: np.ndarray) -> np.ndarray:
+    """Unit vectors of sensor-frame beam angles (B,) → (B, 2) float64 (cos, sin), the form
+    `rasterize_scans` takes (computed once per beam layout, not once per scan)."""
+    a = np.asarray(angles, dtype=np.float64)
+    if a.ndim != 1:
+        raise ValueError(f"angles must have shape (B,), got {a.shape}")
+    return np.ascontiguousarray(np.column_stack([np.cos(a), np.sin(a)]))
+
+
+@numba.njit(cache=True)
+def _scan_kernel(ranges, directions, max_range, moves, frames, drop, drop_r2, res, out) -> int:
+    """Rasterise scan k of ranges (K, B) into out[frames[k]] (F, S, S), zero on entry, after
+    moving its points by moves[k] (x, y, θ) and dropping those closer than sqrt(drop_r2[k]) to
+    drop[k] (x, y); max_range is in the ranges' dtype. Returns 0, or 1 for a frame out of
+    range, 2 for a negative or NaN drop_r2 (checked before anything is drawn)."""
+    for k in range(ranges.shape[0]):
+        if not (frames[k] >= 0 and frames[k] < out.shape[0]):
+            return 1
+        if not drop_r2[k] >= 0.0:
+            return 2
+    inv = 1.0 / res
+    for k in range(ranges.shape[0]):
+        c, s = np.cos(moves[k, 2]), np.sin(moves[k, 2])
+        ox, oy = moves[k, 0], moves[k, 1]
+        mx, my, mr2 = drop[k, 0], drop[k, 1], drop_r2[k]
+        grid = out[frames[k]]
+        for b in range(ranges.shape[1]):
+            r = ranges[k, b]
+            if not (r > 0.0 and r < max_range):  # NaN and inf fail too
+                continue
+            dc, ds = directions[b, 0], directions[b, 1]
+            x = r * (dc * c - ds * s) + ox
+            y = r * (ds * c + dc * s) + oy
+            if (x - mx) ** 2 + (y - my) ** 2 < mr2:
+                continue
+            _mark(grid, x, y, inv)
+    return 0
+
+
+def _per_scan(value, shape: tuple[int, ...]) -> np.ndarray:
+    a = np.asarray(value, dtype=np.float64)
+    return np.ascontiguousarray(a if a.shape == shape else np.broadcast_to(a, shape))
+
+
+def rasterize_scans(
+    ranges: np.ndarray,
+    directions: np.ndarray,
+    max_range: float,
+    moves: np.ndarray,
+    frames: np.ndarray | None = None,
+    num_frames: int | None = None,
+    drop_centres: np.ndarray | None = None,
+    drop_radius: np.ndarray | float = 0.0,
+    size: int = GRID_SIZE,
+    resolution: float = GRID_RESOLUTION,
+) -> np.ndarray:
+    """Hit grids of scans moved into one frame → (num_frames, size, size) float32 in {0, 1}.
+
+    Scan k, ranges (K, B) along `directions` (B, 2) (`beam_directions`), was taken by a sensor
+    whose pose in the grid's frame is moves[k] = (x, y, θ) (Γ of eq. 4 applied to its points:
+    p = (x, y) + R(θ) r d_b). Its valid returns (`scan_to_points`' rule: finite, > 0 and below
+    max_range in the ranges' dtype) are moved, those closer than drop_radius[k] (scalar or
+    (K,), >= 0; 0 drops none) to drop_centres[k] ((K, 2) or (2,), grid frame) are dropped
+    (e.g. points on the ego robot's own body), and the rest marked in grid frames[k] (K,)
+    ints in [0, num_frames) (default: scan k in grid k) by `rasterize`'s cell rule.
+    """
+    size, res = _check_grid(size, resolution)
+    r = np.asarray(ranges)
+    if r.dtype not in (np.float32, np.float64):
+        r = r.astype(np.float64)
+    d = np.asarray(directions, dtype=np.float64)
+    if r.ndim != 2 or d.shape != (r.shape[1], 2):
+        raise ValueError(f"ranges (K, B) and directions (B, 2) disagree: {r.shape} vs {d.shape}")
+    k = r.shape[0]
+    m = np.asarray(moves, dtype=np.float64)
+    if m.shape != (k, 3):
+        raise ValueError(f"moves must have shape (K={k}, 3), got {m.shape}")
+    f = np.arange(k) if frames is None else np.asarray(frames)
+    n = k if num_frames is None else int(num_frames)
+    if f.shape != (k,) or f.dtype.kind not in "iu":
+        raise ValueError(f"frames must be (K={k},) integers in [0, {n}), got {f.dtype} {f.shape}")
+    centres = _per_scan(0.0 if drop_centres is None else drop_centres, (k, 2))
+    radius = _per_scan(drop_radius, (k,))
+    out = np.zeros((n, size, size), dtype=np.float32)
+    code = _scan_kernel(
+        np.ascontiguousarray(r),
+        np.ascontiguousarray(d),
+        r.dtype.type(max_range),
+        np.ascontiguousarray(m),
+        np.ascontiguousarray(f, dtype=np.int64),
+        centres,
+        np.copysign(radius**2, radius),  # a negative radius stays negative, to be refused
+        res,
+        out,
+    )
+    if code == 1:
+        raise ValueError(f"frames must be (K={k},) integers in [0, {n}), got {f.min()}..{f.max()}")
+    if code == 2:
+        raise ValueError(f"drop_radius must be >= 0, got {drop_radius!r}")
+    return out
 
 
 # ----------------------------------------------------------------------------- warping

@@ -13,10 +13,12 @@ from coopuq.data.schema import EpisodeData, WorldTrack
 from coopuq.geometry import transform_points
 from coopuq.ogm import (
     GroundTruthRasterizer,
+    beam_directions,
     cell_centers,
     ground_truth_for_episode,
     point_cells,
     rasterize,
+    rasterize_scans,
     scan_grid,
     scan_to_points,
     warp_grid,
@@ -146,6 +148,57 @@ def test_scan_grid_hand_worked() -> None:
     assert grid.shape == (64, 64) and grid.sum() == 2.0
     assert grid[32, 42] == 1.0 and grid[34, 32] == 1.0
     assert scan_grid(np.stack([ranges, ranges]), angles, 7.0).shape == (2, 64, 64)
+
+
+def test_rasterize_scans_hand_worked() -> None:
+    """A sensor at (1.05, −0.45) facing +y sees 1.03 m ahead: (1.05, 0.58), cell (37, 42); its
+    beam to the right hits 0.46 m away at (1.51, −0.45), cell (27, 47), unless dropped within
+    0.3 m of (1.35, −0.45). A second scan, unmoved, goes to the same grid: its forward hit at
+    (0.27, 0), cell (32, 34)."""
+    angles = beam_angles(4)  # back, right, forward, left
+    ranges = np.array([[7.0, 0.46, 1.03, 7.0], [7.0, 7.0, 0.27, 0.0]], dtype=np.float32)
+    moves = np.array([[1.05, -0.45, np.pi / 2], [0.0, 0.0, 0.0]])
+    d = beam_directions(angles)
+    grids = rasterize_scans(ranges, d, 7.0, moves, np.array([0, 0]), 2)
+    assert grids.shape == (2, 64, 64) and grids[1].sum() == 0
+    assert {tuple(c) for c in np.argwhere(grids[0])} == {(37, 42), (27, 47), (32, 34)}
+    dropped = rasterize_scans(
+        ranges, d, 7.0, moves, drop_centres=[1.35, -0.45], drop_radius=[0.3, 0]
+    )
+    assert {tuple(c) for c in np.argwhere(dropped[0])} == {(37, 42)}
+    assert {tuple(c) for c in np.argwhere(dropped[1])} == {(32, 34)}
+
+
+def test_rasterize_scans_matches_points_moved_by_gamma() -> None:
+    rng = np.random.default_rng(7)
+    angles = beam_angles(90)
+    ranges = rng.uniform(0.0, 8.0, (6, 90)).astype(np.float32)
+    ranges[:, ::7] = np.nan
+    moves = np.column_stack([rng.uniform(-2, 2, (6, 2)), rng.uniform(-np.pi, np.pi, 6)])
+    centres, radius = rng.uniform(-1, 1, (6, 2)), rng.uniform(0, 1.5, 6)
+    frames = np.array([0, 2, 2, 1, 0, 2])
+    got = rasterize_scans(ranges, beam_directions(angles), 7.0, moves, frames, 4, centres, radius)
+    points, valid = scan_to_points(ranges, angles, 7.0)
+    moved = transform_points(points, moves, np.zeros(3))  # the sensor frames → the grid's
+    keep = valid & (np.hypot(*(moved - centres[:, None]).transpose(2, 0, 1)) >= radius[:, None])
+    want = np.zeros((4, 64, 64), np.float32)
+    for k in range(6):
+        want[frames[k]] = np.maximum(want[frames[k]], rasterize(moved[k], mask=keep[k]))
+    assert want[3].sum() == 0 and want.sum() > 100
+    assert np.sum(got != want) <= 2  # points within rounding of a cell border may differ
+
+
+def test_rasterize_scans_rejects_bad_input() -> None:
+    d, moves = beam_directions(beam_angles(4)), np.zeros((2, 3))
+    ranges = np.ones((2, 4), np.float32)
+    with pytest.raises(ValueError, match="disagree"):
+        rasterize_scans(np.ones((2, 5)), d, 7.0, moves)
+    with pytest.raises(ValueError, match=r"moves must have shape \(K=2, 3\)"):
+        rasterize_scans(ranges, d, 7.0, moves[:1])
+    with pytest.raises(ValueError, match=r"frames must be \(K=2,\) integers in \[0, 2\)"):
+        rasterize_scans(ranges, d, 7.0, moves, np.array([0, 2]), 2)
+    with pytest.raises(ValueError, match="drop_radius must be >= 0"):
+        rasterize_scans(ranges, d, 7.0, moves, drop_radius=-0.1)
 
 
 # -- warp_grid -------------------------------------------------------------------------------
