@@ -1,15 +1,16 @@
 """Dataset build and loading throughput, and bytes on disk per window.
 
-    python benchmarks/bench_data.py [--episodes 4] [--steps 400]
+    python benchmarks/bench_data.py [--episodes 4] [--steps 400] [--labels fused_scans,oracle]
 
 Prints: build throughput per core (environment steps/s and windows/s), bytes on disk per
-window, and single-process loader windows/s for each fusion mode (the target is >= 2,000
-early-fusion windows/s per core).
+window, and single-process loader windows/s for each fusion mode and label mode (the target
+is >= 2,000 early-fusion windows/s per core).
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import sys
 import tempfile
 import time
@@ -31,6 +32,7 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=4)
     parser.add_argument("--steps", type=int, default=400)
     parser.add_argument("--windows", type=int, default=3000)
+    parser.add_argument("--labels", default="fused_scans", help="label modes, comma-separated")
     args = parser.parse_args()
     pin_to_one_core()
     env = load_scenario("train", num_pedestrians=[10, 15], max_steps=10**9)
@@ -62,8 +64,8 @@ def main() -> None:
             f"{size / samples:6.0f} B on disk per window ({size / 2**20:.1f} MiB)"
         )
         print("loader, one process (windows/s, random access, after one pass of warm-up):")
-        for fusion in ("none", "early", "late"):
-            ds = WindowDataset(root, "train", WindowConfig(fusion=fusion, delay=2))
+        for labels, fusion in itertools.product(args.labels.split(","), ("none", "early", "late")):
+            ds = WindowDataset(root, "train", WindowConfig(fusion=fusion, delay=2, labels=labels))
             rng = np.random.default_rng(0)
             order = rng.permutation(len(ds))[: args.windows]
             for k in order[:200]:
@@ -76,8 +78,8 @@ def main() -> None:
                 ds[int(k)]
             dt = time.perf_counter() - t0
             print(
-                f"  {fusion:6s} {len(order) / dt:8.0f} windows/s ({1e6 * dt / len(order):.0f} "
-                f"µs/window)"
+                f"  {fusion:6s} labels {labels:12s} {len(order) / dt:8.0f} windows/s "
+                f"({1e6 * dt / len(order):.0f} µs/window)"
             )
 
 

@@ -62,7 +62,7 @@ def test_windows_over_a_real_recording_use_future_scans(hokuyo):
     item = ds[100]
     assert item["past"].shape == (5, 64, 64) and item["future"].sum() > 0
     with pytest.raises(ValueError, match="no world state"):
-        WindowDataset(hokuyo, "test", WindowConfig(labels="world"))
+        WindowDataset(hokuyo, "test", WindowConfig(labels="oracle"))
 
 
 def test_mcap_and_the_broken_index_bag_give_the_same_scans(hokuyo, tmp_path):

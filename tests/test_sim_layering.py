@@ -1,4 +1,5 @@
-"""The layering rule: the simulator imports only geometry/grid/io/paths/checks and itself."""
+"""The layering rule: the simulator imports only geometry/grid/io/paths/checks, the neighbour
+rule (coopuq.perception.neighbours, numpy only) and itself."""
 
 import ast
 from pathlib import Path

@@ -6,7 +6,8 @@ Observation of each robot (a gymnasium `Dict`):
   velocity (2,)         own velocity in the robot frame (forward, left)
   goal (2,)             goal position in the robot frame
   neighbors (K, 3)      poses (x, y, Δθ) of up to K other robots within `comm_radius`, in the
-                        robot frame, nearest first, zero-padded
+                        robot frame, nearest first, zero-padded (the rule every window uses:
+                        `coopuq.perception.neighbours`)
   neighbor_mask (K,)    1 for a real neighbour, 0 for padding
 Observations are read-only views (the scans are the world's own). Action: desired velocity
 (vx, vy) in the robot frame, m/s, two real numbers; speeds above the limit are clipped to it (the
@@ -29,6 +30,7 @@ from pettingzoo import ParallelEnv
 
 from coopuq.checks import describe, is_count
 from coopuq.geometry import relative_pose
+from coopuq.perception.neighbours import nearest_neighbours
 from coopuq.sim.events import TIMEOUT
 from coopuq.sim.navigation import NavGraph
 from coopuq.sim.reward import step_reward
@@ -184,19 +186,10 @@ class CoopNavEnv(ParallelEnv):
         dg = w.robot_goal - pose[:, :2]
         goal = np.stack([cos * dg[:, 0] + sin * dg[:, 1], -sin * dg[:, 0] + cos * dg[:, 1]], -1)
         rel = relative_pose(pose[None, :, :], pose[:, None, :])  # (N, N, 3): j in i's frame
-        dist = np.hypot(rel[..., 0], rel[..., 1])
-        visible = w.active[None, :] & ~np.eye(n, dtype=bool) & (dist <= c.comm_radius)
-        dist = np.where(visible, dist, np.inf)
-        order = np.argsort(dist, axis=1, kind="stable")[:, :k]
-        neighbors = np.zeros((n, k, 3), np.float32)
-        mask = np.zeros((n, k), np.int8)
-        if k and n > 1:
-            kk = order.shape[1]
-            picked = np.take_along_axis(visible, order, axis=1)
-            neighbors[:, :kk] = (
-                np.take_along_axis(rel, order[..., None], axis=1) * picked[..., None]
-            )
-            mask[:, :kk] = picked
+        order, picked = nearest_neighbours(pose[:, :2], w.active, c.comm_radius, k)
+        chosen = np.take_along_axis(rel, order[..., None], axis=1)
+        neighbors = np.where(picked[..., None], chosen, 0.0).astype(np.float32)
+        mask = picked.astype(np.int8)
         pose32, vel32, goal32 = (
             pose.astype(np.float32),
             vel.astype(np.float32),
