@@ -16,8 +16,8 @@ Push the world poses (`env.world.robot_pose`, float64) as a recording stores the
 created or `reset`.
 
 Random draws (the delay between `delay` and `max_delay`, the localisation noise) follow the
-recorded windows' order; the generator of robot r's window at step t of environment e's n-th
-episode (n counts its resets, from 0) is `np.random.default_rng([seed, e, n, r, t])`, so a
+recorded windows' order; the generator of robot r's window at step t of environment e is
+`np.random.default_rng([seed, e, n, r, t])`, n the number of `reset(e)` calls so far, so a
 window depends neither on the other environments nor on when `windows()` is called.
 """
 
