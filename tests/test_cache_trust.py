@@ -16,7 +16,7 @@ from coopuq.data.collect import CollectConfig
 from coopuq.data.inspect import verify
 from coopuq.io import file_sha256
 from coopuq.jobs.predict import PredictJob, prepare
-from coopuq.lit.checkpoint import load_predictor
+from coopuq.models.checkpoint import load_predictor
 from coopuq.lit.evaluate import EvalConfig
 from coopuq.lit.train import TrainConfig
 from coopuq.models.sogmp import PredictorConfig

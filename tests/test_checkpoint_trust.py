@@ -15,7 +15,7 @@ import pytest
 import torch
 
 from coopuq.io import file_sha256
-from coopuq.lit.checkpoint import (
+from coopuq.models.checkpoint import (
     CheckpointError,
     CheckpointMismatchError,
     config_path,

@@ -21,7 +21,7 @@ from coopuq.data.build import DatasetConfig, build_dataset
 from coopuq.data.inspect import check_checksums, verify
 from coopuq.data.windows import WindowConfig
 from coopuq.io import write_json_atomic
-from coopuq.lit.checkpoint import CHECKPOINT, load_predictor
+from coopuq.models.checkpoint import CHECKPOINT, load_predictor
 from coopuq.lit.evaluate import EvalConfig, evaluate_metrics, measure_bandwidth, measure_fps
 from coopuq.lit.train import TrainConfig, train_predictor
 from coopuq.models.cooperative import CooperativePredictor

@@ -1,4 +1,4 @@
-"""The LightningModule around `CooperativePredictor` (checkpoints: `coopuq.lit.checkpoint`)."""
+"""The LightningModule around `CooperativePredictor` (checkpoints: `coopuq.models.checkpoint`)."""
 
 from __future__ import annotations
 

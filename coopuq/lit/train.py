@@ -17,7 +17,7 @@ import lightning as L
 from coopuq import checks
 from coopuq.data.windows import WindowConfig
 from coopuq.io import write_json_atomic
-from coopuq.lit.checkpoint import CHECKPOINT, save_predictor
+from coopuq.models.checkpoint import CHECKPOINT, save_predictor
 from coopuq.lit.datamodule import WindowDataModule
 from coopuq.lit.module import PredictorModule
 from coopuq.models.sogmp import PredictorConfig

@@ -10,7 +10,7 @@ import torch
 from coopuq.data.windows import WindowConfig, WindowDataset
 from coopuq.io import atomic_write
 from coopuq.jobs.predict import TRAINED_AS
-from coopuq.lit.checkpoint import load_predictor
+from coopuq.models.checkpoint import load_predictor
 from coopuq.models.cooperative import CooperativePredictor
 from coopuq.models.sogmp import PredictorConfig
 from coopuq.report.table1 import collect
