@@ -1,46 +1,32 @@
-# python -m coopuq.run [-m] [key=value ...]
+# python -m coopuq.run [-m] [job=NAME] [GROUP=OPTION ...] [key=value ...]
 #   job=predict (default): Table I for one fusion mode: dataset (cached) -> predictor training
 #     (cached) -> evaluation -> metrics.json; `-m fusion=early,late,none` sweeps the modes and
 #     writes table1.{md,csv,tex} into the sweep directory when the multirun ends.
-#   job=episodes: simulate `scenario` episodes with the NavMesh policy, render the first, print
+#   job=episodes: simulate `scenario` episodes with `episodes.policy`, render the first, print
 #     every robot's events and the navigation statistics.
+# Every option is typed: the schema is coopuq.jobs.config.RunConfig, whose nodes are the
+# project's config dataclasses (EnvConfig, DatasetConfig, PredictorConfig, TrainConfig, ...);
+# an option not set in these files has the default written there. `coopuq --cfg job` prints
+# the whole composed config: every key that can be overridden.
 defaults:
-  - scenario: test
-  - scale: demo
-  - fusion: early
-  - data: default
+  - coopuq_config          # the schema (ConfigStore)
+  - scenario: test         # the world of job=episodes (EnvConfig)
+  - dataset: default       # the predictor dataset (DatasetConfig)
+  - predictor: demo        # SOGMP++ widths: smoke, demo, paper (PredictorConfig's presets)
+  - train: default         # TrainConfig
+  - eval: default          # EvalConfig
+  - fusion: early          # job=predict: the cooperation (FusionConfig)
+  - scale: demo            # sizes of everything: smoke, demo, cpu, paper (sets the groups above)
   - _self_
   - experiment: null
   - override hydra/job_logging: none
   - override hydra/hydra_logging: none
   - override hydra/help: coopuq
 
-job: predict
-seed: 0
-threads: 2               # torch threads (2 is fastest on a 2-core machine)
-cache_dir: runs/cache    # datasets and checkpoints, keyed by the config that defines them
 out_dir: ${hydra:runtime.output_dir}
-
-# job=episodes
-policy: navmesh          # the goal-seeking baseline: shortest paths on the static map
-render:
-  enabled: true
-  format: gif            # gif, or mp4 with `pip install coopuq[video]`
-  episodes: 1            # how many of the first episodes to render
-
-# job=predict (sizes come from scale.train / scale.eval)
-train:
-  max_delay: 2           # neighbour data 0-2 steps stale during training (delay augmentation)
-  logger: csv            # csv, wandb (offline unless WANDB_MODE=online) or none
-  num_workers: 0
-  accelerator: auto
-  devices: 1             # > 1 GPUs: Lightning DDP
-  progress: true         # the training progress bar
-eval:
-  seeds: [0]
-  delay: 2               # the paper's 200 ms
-  pose_noise: 0.1        # m, localisation noise on shared poses
-  heading_noise: 0.02    # rad
+predictor:                 # the predictor forecasts the dataset's windows
+  past: ${dataset.past}
+  future: ${dataset.future}
 
 hydra:
   run:
@@ -51,5 +37,5 @@ hydra:
   job:
     chdir: false
   callbacks:
-    table1:
-      _target_: coopuq.report.callback.Table1Callback
+    reports:
+      _target_: coopuq.report.callback.ReportCallback

@@ -5,11 +5,13 @@
 - `integer`, `number`, `choice`, `flag`: the checks the job config dataclasses run in
   `__post_init__`; each raises a one-line ValueError naming the option as the user writes it
   (e.g. `train.max_steps`).
+- `tuples_from_lists`: a frozen config's list fields as tuples (what OmegaConf builds them as).
 - `json_ready`: metrics made safe for strict JSON (NaN and infinities become null).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Iterable
 
@@ -91,6 +93,21 @@ def flag(name: str, value) -> bool:
     if not isinstance(value, bool):
         raise ValueError(f"{name} must be true or false, got {value!r}")
     return value
+
+
+def _tuple(value):
+    return tuple(_tuple(v) for v in value) if isinstance(value, list) else value
+
+
+def tuples_from_lists(config) -> None:
+    """Replace, in place, every list-valued field of the frozen dataclass `config` by a tuple
+    (nested lists too). Call it first in `__post_init__` of a config with `tuple` fields:
+    `OmegaConf.to_object` builds those as lists, and a frozen config holds tuples, so that it
+    hashes and compares equal to the same config written in code."""
+    for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        if isinstance(value, list):
+            object.__setattr__(config, f.name, _tuple(value))
 
 
 def json_ready(value):

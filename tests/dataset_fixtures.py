@@ -12,11 +12,11 @@ from coopuq.data.cli import main
 # Three shards of 12 steps (one window is 5 + 5): about a second to build.
 TINY = [
     "scale=smoke",
-    "scale.dataset.steps=12",
-    "scale.dataset.episodes.train=2",
-    "scale.dataset.episodes.test=1",
+    "dataset.steps=12",
+    "dataset.episodes.train=2",
+    "dataset.episodes.test=1",
     "seed=5",
-    "data.workers=1",
+    "workers=1",
 ]
 
 

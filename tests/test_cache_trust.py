@@ -15,10 +15,11 @@ from coopuq.data.build import DatasetConfig
 from coopuq.data.collect import CollectConfig
 from coopuq.data.inspect import verify
 from coopuq.io import file_sha256
-from coopuq.jobs.predict import PredictJob, prepare
-from coopuq.models.checkpoint import load_predictor
+from coopuq.jobs.config import RunConfig
+from coopuq.jobs.predict import FusionConfig, prepare
 from coopuq.lit.evaluate import EvalConfig
 from coopuq.lit.train import TrainConfig
+from coopuq.models.checkpoint import load_predictor
 from coopuq.models.sogmp import PredictorConfig
 from coopuq.pipeline.artifacts import DONE, ArtifactError, ArtifactStore, artifact_files
 from coopuq.sim.scenarios import load_scenario
@@ -167,7 +168,7 @@ def tiny_job(tmp_path):
     torch.set_num_threads(threads)
 
 
-def _tiny_job(tmp_path: Path) -> PredictJob:
+def _tiny_job(tmp_path: Path) -> RunConfig:
     env = load_scenario("train", num_pedestrians=[5, 5], max_steps=10**9)
     dataset = DatasetConfig(
         env=env,
@@ -186,16 +187,16 @@ def _tiny_job(tmp_path: Path) -> PredictJob:
         progress=False,
         accelerator="cpu",
     )
-    return PredictJob(
+    return RunConfig(
         dataset=dataset,
         predictor=PredictorConfig.smoke(),
-        fusion="none",
+        fusion=FusionConfig(mode="none"),
         train=train,
         eval=EvalConfig(windows=4),
-        dataset_workers=1,
+        workers=1,
         threads=1,
-        cache_dir=tmp_path / "cache",
-        out_dir=tmp_path / "out",
+        cache_dir=str(tmp_path / "cache"),
+        out_dir=str(tmp_path / "out"),
     )
 
 

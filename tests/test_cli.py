@@ -61,7 +61,7 @@ def test_same_seed_same_metrics(tmp_path):
     a, b = tmp_path / "a", tmp_path / "b"
     for d in (a, b):
         r = run(
-            ["job=episodes", "scale=smoke", "render.enabled=false", f"hydra.run.dir={d}"],
+            ["job=episodes", "scale=smoke", "episodes.render.enabled=false", f"hydra.run.dir={d}"],
             cwd=tmp_path,
         )
         assert r.returncode == 0, r.stderr
@@ -71,7 +71,12 @@ def test_same_seed_same_metrics(tmp_path):
 
 def test_bad_values_give_one_line_and_exit_2(tmp_path):
     r = run(
-        ["job=episodes", "scale=smoke", "render.format=avi", f"hydra.run.dir={tmp_path / 'x'}"],
+        [
+            "job=episodes",
+            "scale=smoke",
+            "episodes.render.format=avi",
+            f"hydra.run.dir={tmp_path / 'x'}",
+        ],
         cwd=tmp_path,
     )
     assert r.returncode == 2
@@ -183,13 +188,13 @@ def tiny(steps: int = 2, progress: bool = False) -> list[str]:
         "scale=smoke",
         "fusion=none",
         "threads=1",
-        "data.workers=1",
+        "workers=1",
         f"train.progress={str(progress).lower()}",
-        f"scale.train.max_steps={steps}",
-        f"scale.train.val_every={steps}",
-        "scale.eval.windows=8",
-        "scale.eval.fps_windows=2",
-        "scale.eval.fps_repeats=1",
+        f"train.max_steps={steps}",
+        f"train.val_every={steps}",
+        "eval.windows=8",
+        "eval.fps_windows=2",
+        "eval.fps_repeats=1",
     ]
 
 

@@ -18,7 +18,7 @@ from coopuq.data.inspect import verify
 from coopuq.data.shards import ShardReader
 from coopuq.sim.scenarios import load_scenario
 
-TINY = ["scale=smoke", "scale.dataset.steps=30"]
+TINY = ["scale=smoke", "dataset.steps=30"]
 
 
 def tiny_config(**kw):
@@ -105,10 +105,10 @@ def test_kill_and_resume_gives_the_uninterrupted_dataset(tmp_path):
     out = tmp_path / "killed"
     args = [
         *TINY,
-        "scale.dataset.episodes.train=6",
-        "scale.dataset.episodes.test=0",
+        "dataset.episodes.train=6",
+        "dataset.episodes.test=0",
         "seed=9",
-        "data.workers=1",
+        "workers=1",
         f"out={out}",
     ]
     proc = subprocess.Popen(

@@ -20,9 +20,9 @@ pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="ne
 # Many short shards: the build is still running well after its first shard lands.
 BUSY = [
     "scale=smoke",
-    "scale.dataset.steps=40",
-    "scale.dataset.episodes.train=300",
-    "scale.dataset.episodes.test=0",
+    "dataset.steps=40",
+    "dataset.episodes.train=300",
+    "dataset.episodes.test=0",
     "seed=3",
     "workers=2",
 ]

@@ -90,10 +90,7 @@ def test_an_older_build_without_records_is_checked_against_its_index(tiny, tmp_p
 
 
 def _tiny_config(**kw) -> DatasetConfig:
-    from coopuq.data.cli import dataset_config_from
-
-    data = _compose_build(TINY)
-    cfg = dataset_config_from(data["scale"], data["data"], data["seed"])
+    cfg = _compose_build(TINY).dataset
     return DatasetConfig(**{**cfg.__dict__, **kw})
 
 
@@ -187,22 +184,23 @@ def test_a_second_build_stops_at_the_lock_touching_nothing(tiny, tmp_path):
 @pytest.mark.parametrize(
     "override, needle",
     [
-        ("scale.dataset.steps=0", "scale.dataset.steps must be an integer ≥ 10 (one window"),
-        ("scale.dataset.steps=12.5", "scale.dataset.steps must be an integer ≥ 10"),
-        ("scale.dataset.steps=abc", "≥ 10 (one window: 5 past + 5 future), got 'abc'"),
-        ("scale.dataset.episodes.train=-3", "scale.dataset.episodes.train must be an integer ≥ 0"),
-        ("+scale.dataset.episodes.val=2", "scale.dataset.episodes.val is not a split"),
-        ("scale.dataset.episodes_per_shard=0", "scale.dataset.episodes_per_shard must be an"),
-        ("data.window.past=0", "data.window.past must be an integer ≥ 1, got 0"),
-        ("data.window.future=x", "data.window.future must be an integer ≥ 1, got 'x'"),
-        ("seed=-1", "seed must be an integer ≥ 0, got -1"),
-        ("data.workers=0", "workers (data.workers) must be an integer ≥ 1, got 0"),
-        ("workers=-2", "workers (data.workers) must be an integer ≥ 1, got -2"),
-        ("scale.dataset.episodes.train=0", "scale.dataset.episodes has no episodes to build"),
+        ("dataset.steps=0", "dataset.steps must be an integer ≥ 10 (one window"),
+        ("dataset.steps=12.5", "dataset.steps must be an integer, got '12.5'"),
+        ("dataset.steps=abc", "dataset.steps must be an integer, got 'abc'"),
+        ("dataset.episodes.train=-3", "dataset.episodes.train must be an integer ≥ 0"),
+        ("+dataset.episodes.val=2", "dataset.episodes.val is not a split"),
+        ("dataset.episodes_per_shard=0", "dataset.episodes_per_shard must be an"),
+        ("dataset.past=0", "dataset.past must be an integer ≥ 1, got 0"),
+        ("dataset.future=x", "dataset.future must be an integer, got 'x'"),
+        ("seed=-1", ": error: seed must be an integer ≥ 0, got -1"),
+        ("workers=0", "workers must be a positive integer, got 0"),
+        ("workers=-2", "workers must be a positive integer, got -2"),
+        ("dataset.episodes.train=0", "dataset.episodes has no episodes to build"),
+        ("dataset.bogus=1", "unknown option dataset.bogus; dataset takes: collect, env,"),
     ],
 )
 def test_bad_dataset_values_name_the_key_and_write_nothing(tmp_path, override, needle):
-    extra = ["scale.dataset.episodes.test=0"] if "train=0" in override else []
+    extra = ["dataset.episodes.test=0"] if "train=0" in override else []
     out = tmp_path / "ds"
     rc, _, err = run_main("build", *TINY, *extra, override, f"out={out}")
     assert rc == 2 and needle in error_line(err)
@@ -220,9 +218,12 @@ def test_dataset_config_checks_itself():
         DatasetConfig(env={"scenario": "train"})
 
 
-def test_workers_is_short_for_data_workers():
-    assert _compose_build(["workers=3"])["workers"] == 3
-    assert _compose_build(["data.workers=4"])["workers"] == 4
+def test_build_takes_the_options_of_coopuq():
+    cfg = _compose_build(["workers=3", "scale=smoke", "seed=4", "scenario@dataset.env=test"])
+    assert cfg.workers == 3 and cfg.out_dir == "runs/datasets/smoke-seed4"
+    assert cfg.dataset.seed == 4 and cfg.dataset.steps == 60
+    assert cfg.dataset.env.scenario == "test" and cfg.dataset.env.num_pedestrians == (10, 15)
+    assert _compose_build(["out=/tmp/elsewhere"]).out_dir == "/tmp/elsewhere"
 
 
 def test_an_episode_that_breaks_the_rules_is_never_written(tmp_path, monkeypatch):

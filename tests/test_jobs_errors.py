@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from coopuq import run as coopuq_run
-from coopuq.jobs.episodes import RenderConfig, ScaleConfig
+from coopuq.jobs.episodes import EpisodesConfig, RenderConfig
 from coopuq.lit.evaluate import EvalConfig
 from coopuq.lit.train import TrainConfig
 
@@ -58,16 +58,27 @@ def assert_refused(code: int, err: str, needle: str, tmp_path: Path) -> None:
     [
         (["threads=0"], "threads must be a positive integer, got 0"),
         (["threads=-3"], "threads must be a positive integer, got -3"),
-        (["threads=two"], "threads must be a positive integer, got 'two'"),
-        (["seed=-1"], "seed must be a non-negative integer, got -1"),
+        (["threads=two"], "threads must be an integer, got 'two'"),
+        (["seed=-1"], "seed must be an integer ≥ 0, got -1"),
         (["eval.seeds=[]"], "eval.seeds must be a non-empty list of seeds"),
-        (["job=episodes", "scale.episodes=-1"], "scale.episodes must be a positive integer"),
-        (["job=episodes", "render.episodes=-2"], "render.episodes must be a non-negative"),
+        (["job=episodes", "episodes.count=-1"], "episodes.count must be a positive integer"),
+        (["job=episodes", "episodes.render.episodes=-2"], "episodes.render.episodes must be a"),
         (["job=episodes", "scenario.num_pedestrians=[10,5]"], "num_pedestrians must be a range"),
-        (["job=episodes", "policy=teleport"], "unknown policy 'teleport'"),
+        (["job=episodes", "episodes.policy=teleport"], "unknown policy 'teleport'"),
+        (["job=episodes", "policy=navmesh"], "unknown option policy; options are: cache_dir,"),
+        (["train.bogus=1"], "unknown option train.bogus; train takes: accelerator, batch_size"),
+        (["+train.bogus=1"], "unknown option train.bogus; train takes: accelerator, batch_size"),
+        (["train.lr=abc"], "train.lr must be a float, got 'abc'"),
+        (["train.lr=0"], "train.lr must be a finite number > 0, got 0.0"),
+        (["scale.train.max_steps=3"], "scale is one value with no options below it (scale=NAME"),
+        (["predictor.size=30"], "predictor.size must be a multiple of 4"),
+        (["predictor.past=3"], "predictor.past (3) must equal dataset.past (5)"),
+        (["window.fusion=late"], "window.fusion is set by fusion.mode"),
+        (["scenario.layouts=[moon]"], "scenario.layouts: unknown layout 'moon'"),
+        (["dataset.env.num_pedestrians=[a,1]"], "dataset.env.num_pedestrians[0] must be an"),
         (["fusion=early", "fusion.aggregates=[max]"], "fusion=early supports aggregate in"),
-        (["scale.predictor=huge"], "scale.predictor must be smoke, demo or paper"),
-        (["job=dance"], "job must be predict or episodes"),
+        (["predictor=huge"], "Could not find 'predictor/huge'; choose one of: demo, paper, smoke"),
+        (["job=dance"], "unknown job 'dance'; known jobs: predict, episodes"),
     ],
 )
 def test_bad_job_values_are_refused_before_anything_runs(
@@ -100,7 +111,7 @@ def test_a_bad_logger_is_refused_even_when_the_checkpoint_is_cached(monkeypatch,
 
 def test_mp4_without_ffmpeg_names_the_video_extra(monkeypatch, capsys, tmp_path):
     monkeypatch.setitem(sys.modules, "imageio_ffmpeg", None)  # not installed
-    code, err = main(monkeypatch, capsys, tmp_path, "job=episodes", "render.format=mp4")
+    code, err = main(monkeypatch, capsys, tmp_path, "job=episodes", "episodes.render.format=mp4")
     assert_refused(code, err, "render.format=mp4 needs ffmpeg: pip install coopuq[video]", tmp_path)
 
 
@@ -110,8 +121,7 @@ def test_mp4_check_is_skipped_when_nothing_is_rendered(monkeypatch):
     monkeypatch.setitem(sys.modules, "imageio_ffmpeg", None)
     with pytest.raises(ValueError, match=r"pip install coopuq\[video\]"):
         episodes.check_video_backend()
-    job = episodes.EpisodesJob(env=None, render=RenderConfig(enabled=False, format="mp4"))
-    assert not job.renders
+    assert not RenderConfig(enabled=False, format="mp4").active
 
 
 @pytest.mark.parametrize("stage", ["prepare", "evaluate_metrics"])
@@ -159,7 +169,8 @@ class _Weights:
         (EvalConfig, {"pose_noise": -0.1}, "eval.pose_noise must be a finite number >= 0"),
         (TrainConfig, {"max_steps": 0}, "train.max_steps must be a positive integer, got 0"),
         (TrainConfig, {"logger": "tensorboard"}, "train.logger must be csv, wandb or none"),
-        (ScaleConfig, {"render_size": 8}, "scale.render_size must be an integer >= 32"),
+        (EpisodesConfig, {"count": 0}, "episodes.count must be a positive integer, got 0"),
+        (RenderConfig, {"size": 8}, "episodes.render.size must be an integer >= 32"),
         (RenderConfig, {"enabled": "no"}, "render.enabled must be true or false"),
     ],
 )

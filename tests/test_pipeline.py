@@ -16,9 +16,9 @@ from coopuq.data.build import DatasetConfig, build_dataset
 from coopuq.data.collect import CollectConfig
 from coopuq.data.windows import WindowConfig, WindowDataset
 from coopuq.lit import train as lit_train
-from coopuq.models.checkpoint import CheckpointMismatchError, load_predictor
 from coopuq.lit.module import NonFiniteLossError
 from coopuq.lit.train import TrainConfig, train_predictor
+from coopuq.models.checkpoint import CheckpointMismatchError, load_predictor
 from coopuq.models.cooperative import CooperativePredictor
 from coopuq.models.sogmp import PredictorConfig
 from coopuq.pipeline.artifacts import ArtifactStore, artifact_key

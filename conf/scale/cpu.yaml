@@ -1,12 +1,15 @@
-# An overnight workstation run.
-name: cpu
-episodes: 200
-max_steps: 400
-render_size: 640
+# @package _global_
+# An overnight workstation run. A preset: it picks the predictor and sets the sizes of the
+# other groups; any of them can still be overridden.
+defaults:
+  - override /predictor: demo
+
+scale: cpu
 dataset:
   episodes: {train: 160, test: 16}
   steps: 400
   episodes_per_shard: 8
-predictor: demo
 train: {max_steps: 20000, batch_size: 32, val_every: 2000, val_windows: 1024}
 eval: {windows: 10000, batch_size: 32, samples: 8, fps_windows: 100, fps_repeats: 3, bandwidth_steps: 200}
+scenario: {max_steps: 400}
+episodes: {count: 200, render: {size: 640}}

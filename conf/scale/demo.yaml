@@ -1,12 +1,15 @@
-# The default: minutes on a 2-core laptop.
-name: demo
-episodes: 20
-max_steps: 400
-render_size: 480
+# @package _global_
+# The default: minutes on a 2-core laptop. A preset: it picks the predictor and sets the sizes
+# of the other groups; any of them can still be overridden (`train.max_steps=500`).
+defaults:
+  - override /predictor: demo
+
+scale: demo
 dataset:
   episodes: {train: 32, test: 6}
   steps: 400
   episodes_per_shard: 4
-predictor: demo
 train: {max_steps: 2000, batch_size: 16, max_time_s: 320, lr: 0.003, val_every: 400, val_windows: 64}
 eval: {windows: 300, batch_size: 32, samples: 4, fps_windows: 20, fps_repeats: 3, bandwidth_steps: 50}
+scenario: {max_steps: 400}                 # job=episodes: 40 s episodes
+episodes: {count: 20, render: {size: 480}}

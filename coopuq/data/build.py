@@ -168,7 +168,7 @@ def build_shard(task: ShardTask, cfg: DatasetConfig, out: Path) -> str:
 
 def _check_workers(workers) -> int:
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise BuildError(f"workers (data.workers) must be an integer ≥ 1, got {workers!r}")
+        raise BuildError(f"workers must be an integer ≥ 1, got {workers!r}")
     return workers
 
 

@@ -1,7 +1,7 @@
 """`coopuq-dataset`: build, info, verify, export and import datasets.
 
     coopuq-dataset build [scale=demo] [out=DIR] [seed=0] [workers=2] [key=value ...]
-                         (workers=N is short for data.workers=N)
+                         (the options of `coopuq`: dataset.steps=, scenario@dataset.env=, ...)
     coopuq-dataset info DIR
     coopuq-dataset verify DIR
     coopuq-dataset export DIR --episode N [--split test] --out episode.mcap
@@ -21,91 +21,43 @@ from pathlib import Path
 
 from coopuq.paths import config_dir
 
+DEFAULT_OUT = "runs/datasets/${scale}-seed${seed}"
+
 
 def _compose_build(overrides: list[str]):
+    """The typed config (coopuq.jobs.config.RunConfig) of `coopuq-dataset build OVERRIDES`:
+    the same config tree as `coopuq`, with `out=DIR` for its `out_dir`."""
     from hydra import compose, initialize_config_dir
     from hydra.errors import HydraException
-    from omegaconf import OmegaConf
     from omegaconf.errors import OmegaConfBaseException
 
+    from coopuq.jobs.config import one_line, register, to_run_config
+
+    outs = [o.partition("=")[2] for o in overrides if o.startswith("out=")]
+    if outs and outs[-1].strip().lower() in ("", "null"):  # Hydra reads `null` as None
+        value = None if outs[-1].strip() else outs[-1]
+        raise ValueError(f"out= must name the dataset directory, got {value!r}")
+    rest = [o for o in overrides if not o.startswith("out=")]
+    register()
     try:
         with initialize_config_dir(config_dir=str(config_dir()), version_base="1.3"):
-            cfg = compose(config_name="dataset", overrides=overrides)
-        return OmegaConf.to_container(cfg, resolve=True)
+            cfg = compose(
+                config_name="config",
+                overrides=[*rest, f"out_dir={outs[-1] if outs else DEFAULT_OUT}"],
+            )
     except (HydraException, OmegaConfBaseException) as err:
-        raise ValueError(str(err).splitlines()[0]) from err
-
-
-# Where each DatasetConfig field comes from in the `scale` and `data` config groups.
-_CONFIG_KEYS = {
-    "episodes": "scale.dataset.episodes",
-    "steps": "scale.dataset.steps",
-    "episodes_per_shard": "scale.dataset.episodes_per_shard",
-    "past": "data.window.past",
-    "future": "data.window.future",
-    "seed": "seed",
-    "collect": "data.collect",
-}
-
-
-def _group(parent: dict, key: str, where: str) -> dict:
-    value = parent.get(key) or {}
-    if not isinstance(value, dict):
-        raise ValueError(f"{where} must be a mapping, got {value!r}")
-    return value
-
-
-def dataset_config_from(scale: dict, data: dict, seed):
-    """The typed DatasetConfig from the `scale` and `data` config groups.
-
-    Values are passed on unconverted: DatasetConfig checks them, and its complaint is
-    reported under the override's name (`scale.dataset.steps`, `seed`, ...)."""
-    from coopuq.data.build import DatasetConfig, DatasetConfigError
-    from coopuq.data.collect import CollectConfig
-    from coopuq.sim.scenarios import load_scenario
-
-    sizes = _group(scale, "dataset", "scale.dataset")
-    window = _group(data, "window", "data.window")
-    try:
-        collect = CollectConfig(
-            **{
-                k: tuple(v) if isinstance(v, list) else v
-                for k, v in _group(data, "collect", "data.collect").items()
-            }
-        )
-    except TypeError as err:
-        raise ValueError(f"bad data.collect config: {err}") from err
-    env = load_scenario(data["scenario"], max_steps=10**9, **_group(data, "env", "data.env"))
-    episodes = sizes.get("episodes", {})
-    try:
-        return DatasetConfig(
-            env=env,
-            collect=collect,
-            episodes=dict(episodes) if isinstance(episodes, dict) else episodes,
-            steps=sizes.get("steps", 400),
-            episodes_per_shard=sizes.get("episodes_per_shard", 4),
-            past=window.get("past", 5),
-            future=window.get("future", 5),
-            seed=seed,
-        )
-    except DatasetConfigError as err:
-        field, _, rest = err.key.partition(".")
-        key = _CONFIG_KEYS.get(field, field) + (f".{rest}" if rest else "")
-        raise ValueError(f"{key} {err.problem}") from err
+        raise ValueError(one_line(err)) from err
+    return to_run_config(cfg)
 
 
 def cmd_build(args) -> int:
     from coopuq.data.build import build_dataset
 
-    data = _compose_build(args.overrides)
-    out = data.get("out")
-    if not isinstance(out, str) or not out.strip():
-        raise ValueError(f"out= must name the dataset directory, got {out!r}")
-    cfg = dataset_config_from(data["scale"], data["data"], data["seed"])
-    index = build_dataset(cfg, Path(out), workers=data["workers"])
+    cfg = _compose_build(args.overrides)
+    index = build_dataset(cfg.dataset, Path(cfg.out_dir), workers=cfg.workers)
     for split, s in index["splits"].items():
         print(f"{split:5s} {s['episodes']:5d} episodes {s['samples']:9d} samples")
-    print(f"dataset {out}")
+    print(f"dataset {cfg.out_dir}")
     return 0
 
 
@@ -156,7 +108,9 @@ def cmd_import(args) -> int:
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="coopuq-dataset", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="verb", required=True)
-    b = sub.add_parser("build", help="simulate a dataset (Hydra overrides: scale=, out=, seed=)")
+    b = sub.add_parser(
+        "build", help="simulate a dataset (Hydra overrides: scale=, out=, seed=, dataset.*=)"
+    )
     b.add_argument("overrides", nargs="*")
     b.set_defaults(run=cmd_build)
     for name, fn, text in (

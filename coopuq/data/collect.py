@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from coopuq.baselines.navmesh import NavMeshPolicy
+from coopuq.checks import tuples_from_lists
 from coopuq.data.schema import EpisodeData, WorldTrack
 from coopuq.geometry import rotate_vectors
 from coopuq.sim.env import CoopNavEnv
@@ -29,6 +30,9 @@ class CollectConfig:
     explore_prob: float = 0.3  # chance that a segment is exploration
     segment: tuple[float, float] = (3.0, 8.0)  # seconds per behaviour segment
     explore_speed: tuple[float, float] = (0.2, 1.0)
+
+    def __post_init__(self):
+        tuples_from_lists(self)
 
 
 class Collector:

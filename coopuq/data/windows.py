@@ -19,7 +19,7 @@ future scans (real recordings). Shards open lazily inside each DataLoader worker
 from __future__ import annotations
 
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -50,7 +50,7 @@ class WindowConfig:
     size: int = 64
     resolution: float = 0.1
     labels: str = "auto"  # world, scans, or auto (world when the data has it)
-    cache_episodes: int = 64  # per worker
+    cache_episodes: int = field(default=64, metadata={"artifact": False})  # per worker
 
     def __post_init__(self):
         if self.fusion not in FUSION_MODES:

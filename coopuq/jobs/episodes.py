@@ -1,10 +1,12 @@
-"""The main job for now: simulate episodes, render the first, print events and statistics."""
+"""job=episodes: simulate episodes of the `scenario` world with a policy, render the first,
+print every robot's events and the navigation statistics."""
 
 from __future__ import annotations
 
 import importlib
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from tqdm import tqdm
@@ -15,7 +17,9 @@ from coopuq.io import write_json_atomic
 from coopuq.metrics import robot_outcomes, summarize
 from coopuq.sim.env import CoopNavEnv
 from coopuq.sim.episode import EpisodeRecord, run_episode
-from coopuq.sim.scenarios import EnvConfig
+
+if TYPE_CHECKING:
+    from coopuq.jobs.config import RunConfig
 
 POLICIES = {"navmesh": NavMeshPolicy}
 FORMATS = ("gif", "mp4")
@@ -23,47 +27,38 @@ MIN_RENDER_SIZE = 32  # the renderer's smallest image
 
 
 @dataclass(frozen=True)
-class ScaleConfig:
-    name: str = "demo"
-    episodes: int = 20
-    max_steps: int = 400
-    render_size: int = 480
-
-    def __post_init__(self):
-        checks.integer("scale.episodes", self.episodes, minimum=1)
-        checks.integer("scale.max_steps", self.max_steps, minimum=1)
-        checks.integer("scale.render_size", self.render_size, minimum=MIN_RENDER_SIZE)
-
-
-@dataclass(frozen=True)
 class RenderConfig:
     enabled: bool = True
-    format: str = "gif"
-    episodes: int = 1
+    format: str = "gif"  # gif, or mp4 with `pip install coopuq[video]`
+    episodes: int = 1  # how many of the first episodes to render
+    size: int = 480  # px, the side of the image
 
     def __post_init__(self):
-        checks.flag("render.enabled", self.enabled)
-        checks.choice("render.format", self.format, FORMATS)
-        checks.integer("render.episodes", self.episodes, minimum=0)
+        checks.flag("episodes.render.enabled", self.enabled)
+        checks.choice("episodes.render.format", self.format, FORMATS)
+        checks.integer("episodes.render.episodes", self.episodes, minimum=0)
+        checks.integer("episodes.render.size", self.size, minimum=MIN_RENDER_SIZE)
+
+    @property
+    def active(self) -> bool:
+        return self.enabled and self.episodes > 0
 
 
 @dataclass(frozen=True)
-class EpisodesJob:
-    env: EnvConfig
-    scale: ScaleConfig = field(default_factory=ScaleConfig)
+class EpisodesConfig:
+    """job=episodes' own options (node `episodes`); the world is the `scenario` node, whose
+    `max_steps` is the episode length."""
+
+    count: int = 20  # episodes, with seeds seed, seed + 1, ...
+    policy: str = "navmesh"  # the goal-seeking baseline: shortest paths on the static map
     render: RenderConfig = field(default_factory=RenderConfig)
-    seed: int = 0
-    policy: str = "navmesh"
-    out_dir: Path = Path("runs/episodes")
 
     def __post_init__(self):
+        checks.integer("episodes.count", self.count, minimum=1)
         if self.policy not in POLICIES:
-            raise ValueError(f"unknown policy {self.policy!r}; available: {sorted(POLICIES)}")
-        checks.integer("seed", self.seed, minimum=0)
-
-    @property
-    def renders(self) -> bool:
-        return self.render.enabled and self.render.episodes > 0
+            raise ValueError(
+                f"episodes.policy: unknown policy {self.policy!r}; available: {sorted(POLICIES)}"
+            )
 
 
 def check_video_backend() -> None:
@@ -73,8 +68,8 @@ def check_video_backend() -> None:
         ffmpeg.get_ffmpeg_exe()
     except (ImportError, RuntimeError, OSError):
         raise ValueError(
-            "render.format=mp4 needs ffmpeg: pip install coopuq[video] "
-            "(or render.format=gif, or render.enabled=false)"
+            "episodes.render.format=mp4 needs ffmpeg: pip install coopuq[video] "
+            "(or episodes.render.format=gif, or episodes.render.enabled=false)"
         ) from None
 
 
@@ -106,19 +101,20 @@ def _format_summary(stats: dict) -> str:
     return f"{counts}\n{head}\n{row}\n{SUMMARY_LEGEND}"
 
 
-def run(job: EpisodesJob) -> dict:
-    """Run the job; writes episode_000.<format>, metrics.json into `job.out_dir`."""
-    if job.renders and job.render.format == "mp4":
+def run(cfg: RunConfig) -> dict:
+    """Run the job; writes episode_000.<format>, metrics.json into `cfg.out_dir`."""
+    options, render, env_cfg = cfg.episodes, cfg.episodes.render, cfg.scenario
+    if render.active and render.format == "mp4":
         check_video_backend()
-    out = Path(job.out_dir)
+    out = Path(cfg.out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    env = CoopNavEnv(job.env)
-    policy = POLICIES[job.policy](rng=np.random.default_rng(job.seed))
+    env = CoopNavEnv(env_cfg)
+    policy = POLICIES[options.policy](rng=np.random.default_rng(cfg.seed))
     episodes, rendered = [], []
-    for k in tqdm(range(job.scale.episodes), desc=f"{job.env.scenario} episodes", unit="ep"):
-        record = job.renders and k < job.render.episodes
+    for k in tqdm(range(options.count), desc=f"{env_cfg.scenario} episodes", unit="ep"):
+        record = render.active and k < render.episodes
         ep = run_episode(
-            env, policy, seed=job.seed + k, record_states=record, reset_policy=policy.reset
+            env, policy, seed=cfg.seed + k, record_states=record, reset_policy=policy.reset
         )
         episodes.append(ep)
         if record:
@@ -126,9 +122,9 @@ def run(job: EpisodesJob) -> dict:
 
             path = save_episode(
                 ep.states,
-                out / f"episode_{k:03d}.{job.render.format}",
-                fps=int(round(1 / job.env.dt)),
-                size_px=job.scale.render_size,
+                out / f"episode_{k:03d}.{render.format}",
+                fps=int(round(1 / env_cfg.dt)),
+                size_px=render.size,
             )
             rendered.append(str(path))
             ep.states.clear()
@@ -137,10 +133,11 @@ def run(job: EpisodesJob) -> dict:
     print(_format_summary(stats))
     metrics = {
         "job": "episodes",
-        "scenario": job.env.scenario,
-        "policy": job.policy,
-        "seed": job.seed,
-        "scale": asdict(job.scale),
+        "scenario": env_cfg.scenario,
+        "policy": options.policy,
+        "seed": cfg.seed,
+        "scale": cfg.scale,
+        "max_steps": env_cfg.max_steps,
         **stats,
         "rendered": rendered,
         "per_robot": [robot_outcomes(ep) for ep in episodes],

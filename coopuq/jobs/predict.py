@@ -11,22 +11,23 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import torch
 
 from coopuq import checks
-from coopuq.data.build import DatasetConfig, build_dataset
-from coopuq.data.inspect import check_checksums, verify
 from coopuq.data.windows import WindowConfig
 from coopuq.io import write_json_atomic
+from coopuq.lit.evaluate import evaluate_metrics, measure_bandwidth, measure_fps
 from coopuq.models.checkpoint import CHECKPOINT, load_predictor
-from coopuq.lit.evaluate import EvalConfig, evaluate_metrics, measure_bandwidth, measure_fps
-from coopuq.lit.train import TrainConfig, train_predictor
 from coopuq.models.cooperative import CooperativePredictor
-from coopuq.models.sogmp import PredictorConfig
-from coopuq.pipeline.artifacts import ArtifactStore, artifact_key
+from coopuq.pipeline.artifacts import ArtifactStore
+from coopuq.pipeline.recipes import dataset_recipe, predictor_recipe
+
+if TYPE_CHECKING:
+    from coopuq.jobs.config import RunConfig
 
 TRAINED_AS = {"none": "none", "late": "none", "early": "early", "middle": "middle"}
 AGGREGATES = {
@@ -35,111 +36,106 @@ AGGREGATES = {
     "early": ("none", "uncertainty"),
     "middle": ("none",),
 }
+# The window fields this job sets, and the option each comes from
+JOB_WINDOW_FIELDS = {
+    "fusion": "fusion.mode",
+    "past": "dataset.past",
+    "future": "dataset.future",
+    "comm_radius": "dataset.env.comm_radius",
+    "max_neighbors": "dataset.env.max_neighbors",
+    "neighbor_windows": "fusion.mode and fusion.aggregates",
+    "delay": "eval.delay",
+    "max_delay": "train.max_delay",
+    "pose_noise": "eval.pose_noise",
+    "heading_noise": "eval.heading_noise",
+}
 
 
 @dataclass(frozen=True)
-class PredictJob:
-    dataset: DatasetConfig
-    predictor: PredictorConfig
-    fusion: str = "early"
+class FusionConfig:
+    """The predictor's cooperation, the `fusion` group: job=predict's own options."""
+
+    mode: str = "early"  # none, early, late or middle
     aggregates: tuple[str, ...] = ()  # empty: every aggregate the mode supports
-    train: TrainConfig = field(default_factory=TrainConfig)
-    eval: EvalConfig = field(default_factory=EvalConfig)
-    seed: int = 0
-    dataset_workers: int = 2
-    threads: int = 2
-    cache_dir: Path = Path("runs/cache")
-    out_dir: Path = Path("runs/predict")
 
     def __post_init__(self):
-        if self.fusion not in TRAINED_AS:
-            raise ValueError(f"fusion must be one of {sorted(TRAINED_AS)}, got {self.fusion!r}")
-        for name, cls in (("train", TrainConfig), ("eval", EvalConfig)):
-            if not isinstance(getattr(self, name), cls):
-                raise ValueError(f"{name} must be a {cls.__name__}")
-        checks.integer("seed", self.seed, minimum=0)
-        checks.integer("threads", self.threads, minimum=1)
-        checks.integer("data.workers", self.dataset_workers, minimum=1)
-        bad = [a for a in self.aggregates if a not in AGGREGATES[self.fusion]]
+        checks.tuples_from_lists(self)
+        if self.mode not in TRAINED_AS:
+            raise ValueError(f"fusion.mode must be one of {sorted(TRAINED_AS)}, got {self.mode!r}")
+        bad = [a for a in self.aggregates if a not in AGGREGATES[self.mode]]
         if bad:
             raise ValueError(
-                f"fusion={self.fusion} supports aggregate in "
-                f"{list(AGGREGATES[self.fusion])}, got {bad}"
+                f"fusion={self.mode} supports aggregate in {list(AGGREGATES[self.mode])}, got {bad}"
             )
 
 
-def window_config(job: PredictJob, fusion: str, aggregate: str) -> WindowConfig:
-    env = job.dataset.env
-    return WindowConfig(
+def check(cfg: RunConfig) -> None:
+    """What the nodes must agree on for this job (each node checked itself already)."""
+    for name in ("past", "future"):
+        mine, data = getattr(cfg.predictor, name), getattr(cfg.dataset, name)
+        if mine != data:
+            raise ValueError(
+                f"predictor.{name} ({mine}) must equal dataset.{name} ({data}): "
+                f"set dataset.{name}, the window both use"
+            )
+    default = WindowConfig()
+    for name, source in JOB_WINDOW_FIELDS.items():
+        if getattr(cfg.window, name) != getattr(default, name):
+            raise ValueError(f"window.{name} is set by {source}; leave it out")
+
+
+def window_config(cfg: RunConfig, fusion: str, aggregate: str) -> WindowConfig:
+    env = cfg.dataset.env
+    return dataclasses.replace(
+        cfg.window,
         fusion=fusion,
-        past=job.dataset.past,
-        future=job.dataset.future,
+        past=cfg.dataset.past,
+        future=cfg.dataset.future,
         comm_radius=env.comm_radius,
         max_neighbors=env.max_neighbors,
         neighbor_windows=fusion in ("late", "middle") or aggregate != "none",
     )
 
 
-def _strip(cfg: TrainConfig) -> dict:
-    """The training fields that change the model (not logging, workers or progress bars)."""
-    d = dataclasses.asdict(cfg)
-    for key in ("num_workers", "logger", "progress", "accelerator", "devices"):
-        d.pop(key)
-    return d
-
-
-def prepare(job: PredictJob) -> tuple[Path, Path, str]:
+def prepare(cfg: RunConfig) -> tuple[Path, Path, str]:
     """Build or fetch the dataset and the trained checkpoint: (dataset dir, ckpt, ds key)."""
-    store = ArtifactStore(job.cache_dir)
-    ds_cfg = job.dataset.to_dict()
-    ds_key = artifact_key("dataset", ds_cfg)
-    ds_dir = store.get_or_build(
-        ds_key,
-        ds_cfg,
-        lambda d: build_dataset(job.dataset, d, workers=job.dataset_workers),
-        check=verify,  # every episode, once, when built
-        resumable=True,
-        reuse_check=check_checksums,  # each reuse: shards against index.json, no decoding
+    store = ArtifactStore(cfg.cache_dir)
+    dataset = dataset_recipe(cfg.dataset, cfg.workers)
+    ds_dir = store.make(dataset)
+    trained_as = TRAINED_AS[cfg.fusion.mode]
+    predictor = predictor_recipe(
+        dataset.key,
+        ds_dir,
+        cfg.predictor,
+        trained_as,
+        window_config(cfg, trained_as, "none"),
+        cfg.train,
+        cfg.seed,
     )
-    trained_as = TRAINED_AS[job.fusion]
-    pred_cfg = {
-        "dataset": ds_key,
-        "predictor": dataclasses.asdict(job.predictor),
-        "fusion": trained_as,
-        "train": _strip(job.train),
-        "seed": job.seed,
-    }
-    pred_key = artifact_key(f"predictor-{trained_as}", pred_cfg)
-    window = window_config(job, trained_as, "none")
-    ckpt_dir = store.get_or_build(
-        pred_key,
-        pred_cfg,
-        lambda d: train_predictor(
-            ds_dir, d, job.predictor, trained_as, window, job.train, job.seed
-        ),
-    )
-    return ds_dir, ckpt_dir / CHECKPOINT, ds_key
+    return ds_dir, store.make(predictor) / CHECKPOINT, dataset.key
 
 
-def run(job: PredictJob) -> dict:
-    torch.set_num_threads(job.threads)
+def run(cfg: RunConfig) -> dict:
+    check(cfg)
+    mode = cfg.fusion.mode
+    torch.set_num_threads(cfg.threads)
     t0 = time.perf_counter()
-    out = Path(job.out_dir)
+    out = Path(cfg.out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    ds_dir, ckpt, ds_key = prepare(job)
-    trained = load_predictor(ckpt, job.predictor, TRAINED_AS[job.fusion])
+    ds_dir, ckpt, ds_key = prepare(cfg)
+    trained = load_predictor(ckpt, cfg.predictor, TRAINED_AS[mode])
     rows = []
-    for aggregate in job.aggregates or AGGREGATES[job.fusion]:
-        model = CooperativePredictor(job.predictor, job.fusion, aggregate)
+    for aggregate in cfg.fusion.aggregates or AGGREGATES[mode]:
+        model = CooperativePredictor(cfg.predictor, mode, aggregate)
         model.load_state_dict(trained.state_dict())
         model.eval()
-        window = window_config(job, job.fusion, aggregate)
-        conditions = evaluate_metrics(model, ds_dir, window, job.eval)
-        fps, fps_std = measure_fps(model, ds_dir, window, job.eval)
-        bandwidth = measure_bandwidth(model, ds_dir, window, aggregate, job.eval)
+        window = window_config(cfg, mode, aggregate)
+        conditions = evaluate_metrics(model, ds_dir, window, cfg.eval)
+        fps, fps_std = measure_fps(model, ds_dir, window, cfg.eval)
+        bandwidth = measure_bandwidth(model, ds_dir, window, aggregate, cfg.eval)
         rows.append(
             {
-                "cooperation": job.fusion,
+                "cooperation": mode,
                 "aggregate": aggregate,
                 "conditions": conditions,
                 "fps": fps,
@@ -151,15 +147,15 @@ def run(job: PredictJob) -> dict:
     train_info = json.loads((ckpt.parent / "train.json").read_text())
     metrics = {
         "job": "predict",
-        "fusion": job.fusion,
-        "seed": job.seed,
-        "eval_seeds": list(job.eval.seeds),
+        "fusion": mode,
+        "seed": cfg.seed,
+        "eval_seeds": list(cfg.eval.seeds),
         "rows": rows,
         "train": train_info,
         "dataset": str(ds_dir),
         "dataset_key": ds_key,
         "checkpoint": str(ckpt),
-        "predictor": dataclasses.asdict(job.predictor),
+        "predictor": dataclasses.asdict(cfg.predictor),
         "elapsed_s": time.perf_counter() - t0,
     }
     write_json_atomic(out / "metrics.json", checks.json_ready(metrics), owner="predict")

@@ -37,6 +37,7 @@ class EvalConfig:
     bandwidth_steps: int = 100
 
     def __post_init__(self):
+        checks.tuples_from_lists(self)
         for name in (
             "windows",
             "batch_size",

@@ -1,4 +1,8 @@
-"""Training one predictor with Lightning: seeds, logging, a weights-only checkpoint."""
+"""Training one predictor with Lightning: seeds, logging, a weights-only checkpoint.
+
+Lightning is imported only when training runs: `TrainConfig` is part of the typed config that
+every `coopuq` command composes, and importing Lightning takes seconds.
+"""
 
 from __future__ import annotations
 
@@ -9,18 +13,21 @@ import signal
 import threading
 import time
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-
-import lightning as L
+from typing import TYPE_CHECKING
 
 from coopuq import checks
 from coopuq.data.windows import WindowConfig
 from coopuq.io import write_json_atomic
 from coopuq.models.checkpoint import CHECKPOINT, save_predictor
-from coopuq.lit.datamodule import WindowDataModule
-from coopuq.lit.module import PredictorModule
 from coopuq.models.sogmp import PredictorConfig
+
+if TYPE_CHECKING:
+    import lightning as L
+
+    from coopuq.lit.datamodule import WindowDataModule
+    from coopuq.lit.module import PredictorModule
 
 __all__ = ["CHECKPOINT", "LOGGERS", "TrainConfig", "train_predictor"]
 
@@ -36,11 +43,13 @@ class TrainConfig:
     max_delay: int = 2  # neighbour data 0..max_delay steps stale during training
     val_every: int = 500  # steps between validations
     val_windows: int = 512
-    num_workers: int = 0
-    logger: str = "csv"  # csv, wandb (offline unless WANDB_MODE says otherwise) or none
-    accelerator: str = "auto"
-    devices: int | str = 1  # > 1 GPUs: Lightning DDP
-    progress: bool = True  # the progress bar
+    # how training runs, not what it learns: not part of the checkpoint's cache key
+    num_workers: int = field(default=0, metadata={"artifact": False})
+    # csv, wandb (offline unless WANDB_MODE says otherwise) or none
+    logger: str = field(default="csv", metadata={"artifact": False})
+    accelerator: str = field(default="auto", metadata={"artifact": False})
+    devices: int | str = field(default=1, metadata={"artifact": False})  # > 1 GPUs: DDP
+    progress: bool = field(default=True, metadata={"artifact": False})  # the progress bar
 
     def __post_init__(self):
         for name in ("max_steps", "batch_size", "val_every", "val_windows"):
@@ -69,6 +78,8 @@ class TrainConfig:
 
 
 def _logger(kind: str, out: Path):
+    import lightning as L
+
     if kind == "csv":
         return L.pytorch.loggers.CSVLogger(str(out), name="logs", version="")
     if kind == "wandb":
@@ -120,6 +131,11 @@ def train_predictor(
 ) -> Path:
     """Train on `root`'s train split; writes `out/model.pt` (+ `model.json`) and
     `out/train.json`. An interrupted training raises KeyboardInterrupt and saves nothing."""
+    import lightning as L
+
+    from coopuq.lit.datamodule import WindowDataModule
+    from coopuq.lit.module import PredictorModule
+
     L.seed_everything(seed, workers=True, verbose=False)
     logging.getLogger("lightning.pytorch").setLevel(logging.WARNING)
     warnings.filterwarnings("ignore", message=".*LeafSpec.*")

@@ -170,6 +170,17 @@ class ArtifactStore:
             write_json_atomic(path / DONE, json.loads(json.dumps(record, default=str)), owner=OWNER)
         return path
 
+    def make(self, recipe) -> Path:
+        """The directory of a `coopuq.pipeline.recipes.Recipe`'s artifact, built if missing."""
+        return self.get_or_build(
+            recipe.key,
+            recipe.config,
+            recipe.build,
+            check=recipe.check,
+            resumable=recipe.resumable,
+            reuse_check=recipe.reuse_check,
+        )
+
     def discard(self, key: str) -> None:
         with FileLock(str(self.path(key)) + ".lock"):
             shutil.rmtree(self.path(key), ignore_errors=True)

@@ -1,33 +1,72 @@
-"""A Hydra callback: when a multirun ends, write Table I (and the Fig. 4 panel) into its dir."""
+"""A Hydra callback: when a multirun ends, write the report of each kind of job it ran.
+
+Every job writes `metrics.json` with a `"job"` field; `REPORTERS` maps that name to what
+reports a sweep of such jobs (Table I and the Fig. 4 panel for `predict`; Table II joins for
+the policy jobs). Jobs with no reporter (`episodes`) are skipped.
+"""
 
 from __future__ import annotations
 
+import json
+from collections.abc import Callable
 from pathlib import Path
 
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig
 
 
-class Table1Callback(Callback):
+def report_table1(sweep_dir: Path) -> None:
+    """Table I (Markdown, CSV, LaTeX) and the Fig. 4 panel from the sweep's predict jobs."""
+    from coopuq.report.table1 import write_table1
+
+    try:
+        paths = write_table1(sweep_dir)
+    except (ValueError, OSError) as err:
+        print(f"table    skipped: {err}")
+        return
+    if not paths:
+        return
+    for p in paths:
+        print(f"table    {p}")
+    print((sweep_dir / "table1.md").read_text())
+    try:
+        from coopuq.report.figures import fig4_from_sweep
+
+        fig = fig4_from_sweep(sweep_dir)
+        if fig is not None:
+            print(f"figure   {fig}")
+    except (ValueError, OSError) as err:  # a refused checkpoint is a CheckpointError
+        print(f"figure   skipped: {err}")
+
+
+REPORTERS: dict[str, Callable[[Path], None]] = {"predict": report_table1}
+
+
+def jobs_in(sweep_dir: Path) -> list[str]:
+    """The `"job"` names of the metrics.json files under `sweep_dir`, sorted; a file that
+    cannot be read or names no job is reported in one line and left out."""
+    names = set()
+    for path in sorted(Path(sweep_dir).rglob("metrics.json")):
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+            print(f"report   skipped {path}: not readable JSON ({type(err).__name__})")
+            continue
+        if isinstance(data, dict) and isinstance(data.get("job"), str):
+            names.add(data["job"])
+        else:
+            print(f'report   skipped {path}: no "job" field')
+    return sorted(names)
+
+
+def report_sweep(sweep_dir: Path) -> list[str]:
+    """Run the reporter of every kind of job the sweep holds; returns the kinds reported."""
+    reported = [job for job in jobs_in(sweep_dir) if job in REPORTERS]
+    for job in reported:
+        REPORTERS[job](Path(sweep_dir))
+    return reported
+
+
+class ReportCallback(Callback):
     def on_multirun_end(self, config: DictConfig, **kwargs) -> None:
-        from coopuq.report.table1 import write_table1
-
-        sweep_dir = Path(config.hydra.sweep.dir)
-        try:
-            paths = write_table1(sweep_dir)
-        except (ValueError, OSError) as err:
-            print(f"table    skipped: {err}")
-            return
-        if not paths:
-            return
-        for p in paths:
-            print(f"table    {p}")
-        print((sweep_dir / "table1.md").read_text())
-        try:
-            from coopuq.report.figures import fig4_from_sweep
-
-            fig = fig4_from_sweep(sweep_dir)
-            if fig is not None:
-                print(f"figure   {fig}")
-        except (ValueError, OSError) as err:  # a refused checkpoint is a CheckpointError
-            print(f"figure   skipped: {err}")
+        report_sweep(Path(config.hydra.sweep.dir))

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coopuq.checks import is_count, real_number
+from coopuq.checks import is_count, real_number, tuples_from_lists
 from coopuq.paths import config_dir
 from coopuq.sim.layouts import (
     AUTHORS_ARENAS,
@@ -65,6 +65,7 @@ class EnvConfig:
     reward: RewardConfig = field(default_factory=RewardConfig)
 
     def __post_init__(self) -> None:
+        tuples_from_lists(self)
         _check_env_config(self)
 
     @classmethod

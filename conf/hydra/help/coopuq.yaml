@@ -11,11 +11,13 @@ footer: |-
     coopuq -m fusion=early,late,none scale=smoke          the Table I sweep in under a minute
     coopuq fusion=early fusion.aggregates=[uncertainty]   CoopUQ's predictor
     coopuq job=episodes scenario=dense_crowd              NavMesh episodes in a dense crowd
+    coopuq scale=smoke train.max_steps=10 train.lr=0.1    any option, from the command line
     coopuq --cfg job [overrides]     the composed config: every key you can override
     coopuq --hydra-help              Hydra's own options (launchers, sweepers, logging)
 
   Outputs: runs/<date>/<time>/ (one job), runs/multirun/<date>/<time>/ (a sweep);
-  datasets and checkpoints are cached in cache_dir (runs/cache), keyed by their config.
+  datasets and checkpoints are cached in cache_dir (runs/cache), keyed by the config fields that
+  define them (not workers, logging or devices).
   More: README.md, docs/conventions.md.
 template: |-
   ${hydra.help.header}
@@ -24,14 +26,19 @@ template: |-
     predict    (default) Table I for one fusion mode: dataset (cached) -> predictor training
                (cached) -> evaluation -> metrics.json; a sweep over fusion writes table1.{md,csv,tex}
     episodes   simulate `scenario` episodes with the NavMesh policy, render the first, print
-               every robot's events and the navigation statistics (SR, CR, TR, NT, PL, AA)
+               every robot's events and the navigation statistics (SR, CR, TR, NT, PL, AA);
+               its options: episodes.count, episodes.policy, episodes.render.{enabled,format,size}
 
   Main config groups (GROUP=OPTION):
-    scale      sizes of everything: smoke (seconds), demo (default, minutes), cpu, paper
+    scale      a preset of sizes for every group: smoke (seconds), demo (default, minutes), cpu, paper
     fusion     the predictor's cooperation: none, early (default), late, middle
     scenario   the simulated world of job=episodes: test (default), train, unseen_layouts, ...
     experiment a whole run: table1 (the fusion sweep over the paper's three test seeds)
-    data       the predictor dataset: its scenario, collection and window (tau, h) options
+    dataset    the predictor dataset (its world: scenario@dataset.env=NAME, default train)
+    predictor  the SOGMP++ widths: smoke, demo, paper (set by scale)
+    train      the predictor's training (train.max_steps=, train.lr=, ...)
+    eval       the evaluation (eval.windows=, eval.seeds=[0,1,2], ...)
+  Every option is typed and can be overridden (KEY=VALUE); `coopuq --cfg job` lists them.
 
   Every group and its options:
   $APP_CONFIG_GROUPS

@@ -1,0 +1,57 @@
+"""The jobs `coopuq job=NAME` runs: name → its options' node and schema, and its run function.
+
+Every job takes the whole typed `RunConfig` (coopuq.jobs.config) and reads the shared nodes it
+needs (`dataset`, `predictor`, `train`, `scenario`, ...) beside its own options node; it
+returns its metrics, which it also writes to `out_dir/metrics.json` with `"job": NAME` (the
+sweep callback picks a report by that field: coopuq.report.callback). A job is added here and
+its options node in RunConfig; `conf/hydra/help/coopuq.yaml` lists the jobs for `--help`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from coopuq.jobs import episodes, predict
+
+
+@dataclass(frozen=True)
+class Job:
+    name: str
+    node: str  # the RunConfig field holding this job's own options
+    schema: type  # that node's dataclass
+    run: Callable[..., dict]  # RunConfig -> metrics
+    summary: str
+
+
+JOBS: dict[str, Job] = {
+    job.name: job
+    for job in (
+        Job(
+            "predict",
+            node="fusion",
+            schema=predict.FusionConfig,
+            run=predict.run,
+            summary="Table I for one fusion mode: dataset -> predictor -> evaluation",
+        ),
+        Job(
+            "episodes",
+            node="episodes",
+            schema=episodes.EpisodesConfig,
+            run=episodes.run,
+            summary="simulate `scenario` episodes with a policy, render, print statistics",
+        ),
+    )
+}
+
+
+def job_named(name) -> Job:
+    """The registered job `name`; anything else is a ValueError naming the known jobs."""
+    if not isinstance(name, str) or name not in JOBS:
+        raise ValueError(f"unknown job {name!r}; known jobs: {', '.join(JOBS)}")
+    return JOBS[name]
+
+
+def run_job(config) -> dict:
+    """Run the job `config.job` names (`config`: a RunConfig)."""
+    return job_named(config.job).run(config)
