@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+from coopuq.jobs.registry import JOBS
 from coopuq.report.__main__ import main as report_main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -167,10 +168,8 @@ def test_help_lists_the_jobs_and_groups(tmp_path, entry):
     )
     assert r.returncode == 0, r.stderr
     jobs = r.stdout.split("Jobs (job=NAME):")[1].split("Main config groups")[0]
-    assert [ln.split()[0] for ln in jobs.splitlines() if ln.startswith("  ") and ln[2] != " "] == [
-        "predict",
-        "episodes",
-    ]
+    listed = [ln.split()[0] for ln in jobs.splitlines() if ln.startswith("  ") and ln[2] != " "]
+    assert listed == list(JOBS)  # every registered job, and only those
     groups = r.stdout.split("Main config groups (GROUP=OPTION):")[1].split("\n\n")[0]
     for group in ("scale", "fusion", "scenario", "experiment"):
         assert f"\n  {group} " in groups, group

@@ -19,35 +19,20 @@ import argparse
 import sys
 from pathlib import Path
 
-from coopuq.paths import config_dir
-
 DEFAULT_OUT = "runs/datasets/${scale}-seed${seed}"
 
 
 def _compose_build(overrides: list[str]):
     """The typed config (coopuq.jobs.config.RunConfig) of `coopuq-dataset build OVERRIDES`:
     the same config tree as `coopuq`, with `out=DIR` for its `out_dir`."""
-    from hydra import compose, initialize_config_dir
-    from hydra.errors import HydraException
-    from omegaconf.errors import OmegaConfBaseException
-
-    from coopuq.jobs.config import one_line, register, to_run_config
+    from coopuq.jobs.config import compose
 
     outs = [o.partition("=")[2] for o in overrides if o.startswith("out=")]
     if outs and outs[-1].strip().lower() in ("", "null"):  # Hydra reads `null` as None
         value = None if outs[-1].strip() else outs[-1]
         raise ValueError(f"out= must name the dataset directory, got {value!r}")
     rest = [o for o in overrides if not o.startswith("out=")]
-    register()
-    try:
-        with initialize_config_dir(config_dir=str(config_dir()), version_base="1.3"):
-            cfg = compose(
-                config_name="config",
-                overrides=[*rest, f"out_dir={outs[-1] if outs else DEFAULT_OUT}"],
-            )
-    except (HydraException, OmegaConfBaseException) as err:
-        raise ValueError(one_line(err)) from err
-    return to_run_config(cfg)
+    return compose([*rest, f"out_dir={outs[-1] if outs else DEFAULT_OUT}"])
 
 
 def cmd_build(args) -> int:

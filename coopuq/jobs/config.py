@@ -153,6 +153,25 @@ def _unknown_option(cfg: DictConfig, path: str = "") -> str | None:
     return None
 
 
+def compose(overrides: list[str]) -> RunConfig:
+    """The typed config of `coopuq OVERRIDES`, composed without running anything (Hydra's
+    compose API; `out_dir`, Hydra's run directory under `coopuq`, must be among the overrides).
+    Anything that does not compose or validate is a ValueError of one line."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from hydra.errors import HydraException
+
+    from coopuq.paths import config_dir
+
+    register()
+    try:
+        with initialize_config_dir(config_dir=str(config_dir()), version_base="1.3"):
+            cfg = hydra_compose(config_name="config", overrides=list(overrides))
+    except (HydraException, OmegaConfBaseException) as err:
+        raise ValueError(one_line(err)) from err
+    return to_run_config(cfg)
+
+
 def to_run_config(cfg: DictConfig) -> RunConfig:
     """The composed config as typed objects; a value a dataclass refuses is a ValueError
     naming the option (`train.lr must be a finite number > 0, got 0.0`)."""
