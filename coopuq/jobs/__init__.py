@@ -1,1 +1,1 @@
-"""The jobs that `python -m coopuq.run` can run; each takes typed config objects only."""
+"""The jobs `python -m coopuq.run job=NAME` runs (coopuq.jobs.registry), on the typed config of\ncoopuq.jobs.config."""

@@ -72,11 +72,10 @@ class RunConfig:
 def _writable(node: DictConfig) -> DictConfig:
     """`node` with the read-only flag that frozen dataclasses set cleared, at every level:
     Hydra merges the YAML files and the overrides into it."""
-    node._set_flag("readonly", None)
+    OmegaConf.set_readonly(node, None)
     for key in node.keys():
-        child = node._get_node(key)
-        if isinstance(child, DictConfig):
-            _writable(child)
+        if isinstance(node[key], DictConfig):
+            _writable(node[key])
     return node
 
 
@@ -124,7 +123,7 @@ def _qualified(message: str, path: str, cfg: DictConfig) -> str:
     names = {f.name for f in fields(schema)} if is_dataclass(schema) else set()
     name = first.split(".")[0]
     if name in names and first == name and OmegaConf.is_interpolation(cfg, name):
-        source = _INTERPOLATION.fullmatch(str(cfg._get_node(name)._value()))
+        source = _INTERPOLATION.fullmatch(str(OmegaConf.to_container(cfg)[name]))
         if source:
             return f"{source.group(1)} {rest}"
     if first.startswith((path, node + "=")):
