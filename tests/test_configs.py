@@ -9,10 +9,12 @@ import sys
 from pathlib import Path
 
 import pytest
+from omegaconf import OmegaConf
 
 from coopuq.data.build import DatasetConfig
 from coopuq.data.windows import WindowConfig
-from coopuq.jobs.config import RunConfig, compose
+from coopuq.jobs.config import RunConfig, compose, to_run_config
+from coopuq.jobs.predict import check as check_predict
 from coopuq.jobs.registry import JOBS, job_named
 from coopuq.lit.train import TrainConfig
 from coopuq.models.sogmp import PredictorConfig
@@ -90,6 +92,51 @@ def test_the_config_is_the_core_dataclasses_and_the_presets_their_classmethods(s
     assert hash(cfg.scenario) == hash(dataclasses.replace(cfg.scenario))
     assert cfg.dataset.env.scenario == "train" and cfg.dataset.env.num_pedestrians == (10, 15)
     assert cfg.scenario.max_steps == 60 and cfg.episodes.render.size == 320  # the preset's
+
+
+def _structured():
+    """The schema alone as an editable DictConfig (no Hydra, no YAML): fast to check."""
+    from coopuq.jobs.config import _writable
+
+    return _writable(OmegaConf.structured(RunConfig))
+
+
+@pytest.mark.parametrize(
+    "key, value, message",
+    [
+        ("predictor.size", 30, "predictor.size must be a multiple of 4"),
+        ("scenario.layouts", ["moon"], "scenario.layouts: unknown layout 'moon'"),
+        ("dataset.env.num_pedestrians", [5, 1], "dataset.env.num_pedestrians must be a range"),
+        ("dataset.episodes.train", -3, "dataset.episodes.train must be an integer ≥ 0, got -3"),
+        ("episodes.render.size", 8, "episodes.render.size must be an integer >= 32"),
+        ("train.lr", 0.0, "train.lr must be a finite number > 0, got 0.0"),
+        ("dataset.seed", "${seed}", None),  # a copy of `seed` is named as `seed`
+    ],
+)
+def test_a_refused_value_names_its_option_by_its_full_key(key, value, message):
+    cfg = _structured()
+    OmegaConf.update(cfg, key, value)
+    if message is None:
+        cfg.seed = -1
+        message = "seed must be an integer ≥ 0, got -1"
+    with pytest.raises(ValueError) as refused:
+        to_run_config(cfg)
+    assert str(refused.value).startswith(message)
+
+
+@pytest.mark.parametrize(
+    "key, value, message",
+    [
+        ("predictor.past", 3, "predictor.past (3) must equal dataset.past (5)"),
+        ("window.fusion", "late", "window.fusion is set by fusion.mode; leave it out"),
+        ("window.max_delay", 1, "window.max_delay is set by train.max_delay"),
+    ],
+)
+def test_the_predict_job_refuses_nodes_that_disagree(key, value, message):
+    cfg = _structured()
+    OmegaConf.update(cfg, key, value)
+    with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        check_predict(to_run_config(cfg))
 
 
 @pytest.mark.parametrize(
