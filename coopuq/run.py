@@ -84,7 +84,7 @@ def main() -> dict | None:
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
-    from coopuq.jobs.config import one_line
+    from coopuq.typed_config import one_line
 
     previous = os.environ.get(FULL_ERROR)
     wants_traceback = previous == "1"

@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 from omegaconf import OmegaConf
 
+from coopuq import typed_config
 from coopuq.data.build import DatasetConfig
 from coopuq.data.windows import WindowConfig
 from coopuq.jobs.config import RunConfig, compose, to_run_config
@@ -96,9 +97,7 @@ def test_the_config_is_the_core_dataclasses_and_the_presets_their_classmethods(s
 
 def _structured():
     """The schema alone as an editable DictConfig (no Hydra, no YAML): fast to check."""
-    from coopuq.jobs.config import _writable
-
-    return _writable(OmegaConf.structured(RunConfig))
+    return typed_config.writable(OmegaConf.structured(RunConfig))
 
 
 @pytest.mark.parametrize(
@@ -160,6 +159,20 @@ def test_unknown_key_and_wrong_type_are_one_line_with_exit_2_through_the_cli(
     assert r.returncode == 2 and len(lines) == 1, r.stderr
     assert lines[0].startswith(f"coopuq: error: {message}"), r.stderr
     assert not list(tmp_path.iterdir())  # nothing ran: no run directory, no cache
+
+
+def test_a_dataset_build_composes_its_config_without_torch(tmp_path):
+    """`coopuq-dataset build` reads only the dataset nodes: its schema is torch-free."""
+    code = (
+        "import sys; from coopuq.data.cli import _compose_build; "
+        "cfg = _compose_build(['scale=smoke', 'seed=3']); "
+        "assert cfg.out_dir == 'runs/datasets/smoke-seed3' and cfg.dataset.steps == 60; "
+        "assert 'torch' not in sys.modules, 'torch imported'"
+    )
+    r = subprocess.run(
+        [sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=300
+    )
+    assert r.returncode == 0, r.stderr
 
 
 def test_the_registry_names_the_known_jobs_for_an_unknown_one():

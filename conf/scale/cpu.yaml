@@ -2,13 +2,9 @@
 # An overnight workstation run. A preset: it picks the predictor and sets the sizes of the
 # other groups; any of them can still be overridden.
 defaults:
+  - /dataset/size: cpu     # conf/dataset/size/cpu.yaml: the dataset, and `scale: cpu`
   - override /predictor: demo
 
-scale: cpu
-dataset:
-  episodes: {train: 160, test: 16}
-  steps: 400
-  episodes_per_shard: 8
 train: {max_steps: 20000, batch_size: 32, val_every: 2000, val_windows: 1024}
 eval: {windows: 10000, batch_size: 32, samples: 8, fps_windows: 100, fps_repeats: 3, bandwidth_steps: 200}
 scenario: {max_steps: 400}

@@ -2,13 +2,9 @@
 # The default: minutes on a 2-core laptop. A preset: it picks the predictor and sets the sizes
 # of the other groups; any of them can still be overridden (`train.max_steps=500`).
 defaults:
+  - /dataset/size: demo     # conf/dataset/size/demo.yaml: the dataset, and `scale: demo`
   - override /predictor: demo
 
-scale: demo
-dataset:
-  episodes: {train: 32, test: 6}
-  steps: 400
-  episodes_per_shard: 4
 train: {max_steps: 2000, batch_size: 16, max_time_s: 320, lr: 0.003, val_every: 400, val_windows: 64}
 eval: {windows: 300, batch_size: 32, samples: 4, fps_windows: 20, fps_repeats: 3, bandwidth_steps: 50}
 scenario: {max_steps: 400}                 # job=episodes: 40 s episodes

@@ -2,13 +2,9 @@
 # Seconds: for tests and CI. A preset: it picks the predictor and sets the sizes of the other
 # groups; any of them can still be overridden (`scale=smoke train.max_steps=10`).
 defaults:
+  - /dataset/size: smoke     # conf/dataset/size/smoke.yaml: the dataset, and `scale: smoke`
   - override /predictor: smoke
 
-scale: smoke
-dataset:
-  episodes: {train: 2, test: 1}
-  steps: 60
-  episodes_per_shard: 1
 train: {max_steps: 6, batch_size: 4, val_every: 6, val_windows: 8}
 eval: {windows: 24, batch_size: 8, samples: 2, fps_windows: 3, fps_repeats: 2, bandwidth_steps: 5}
 scenario: {max_steps: 60}                  # job=episodes: 6 s episodes
