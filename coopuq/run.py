@@ -15,10 +15,25 @@ import sys
 import hydra
 from omegaconf import DictConfig
 
-from coopuq.jobs.config import register
 from coopuq.paths import config_dir
 
-register()
+HELP = ("--help", "-h")  # lists the jobs and the config groups, and composes no values
+
+
+def register_configs(argv: list[str]) -> None:
+    """The schema in Hydra's ConfigStore; for `--help`, only the names of its entries
+    (coopuq.jobs.groups), which spares help the seconds that importing torch takes."""
+    if any(arg in HELP for arg in argv):
+        from coopuq.jobs.groups import register_names
+
+        register_names()
+    else:
+        from coopuq.jobs.config import register
+
+        register()
+
+
+register_configs(sys.argv[1:])
 
 GROUP_CHOICE = re.compile(r"[A-Za-z0-9_-]+")
 FULL_ERROR = "HYDRA_FULL_ERROR"  # Hydra raises instead of printing its own report

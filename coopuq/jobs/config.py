@@ -23,14 +23,12 @@ from coopuq import checks, typed_config
 from coopuq.data.cli import BuildConfig
 from coopuq.data.windows import WindowConfig
 from coopuq.jobs.episodes import EpisodesConfig
+from coopuq.jobs.groups import SCHEMA, STORED_GROUPS
 from coopuq.jobs.predict import FusionConfig
 from coopuq.lit.evaluate import EvalConfig
 from coopuq.lit.train import TrainConfig
 from coopuq.models.sogmp import PredictorConfig
 from coopuq.sim.scenarios import EnvConfig
-
-SCHEMA = "coopuq_config"  # the ConfigStore name config.yaml's defaults list starts with
-PREDICTOR_PRESETS = ("smoke", "demo", "paper")  # PredictorConfig's classmethods
 
 
 @dataclass(frozen=True)
@@ -57,13 +55,15 @@ class RunConfig(BuildConfig):
 
 
 def register() -> None:
-    """Store the schema and the groups that have no YAML files in Hydra's ConfigStore
-    (idempotent). The predictor presets are PredictorConfig's classmethods, not copies."""
+    """Store the schema and the groups that have no YAML files (coopuq.jobs.groups) in Hydra's
+    ConfigStore (idempotent). The predictor presets are PredictorConfig's classmethods, not
+    copies of their values."""
     typed_config.store(SCHEMA, RunConfig)
-    for name in PREDICTOR_PRESETS:
+    for name in STORED_GROUPS["predictor"]:
         typed_config.store(name, getattr(PredictorConfig, name)(), group="predictor")
-    typed_config.store("default", TrainConfig, group="train")
-    typed_config.store("default", EvalConfig, group="eval")
+    for group, schema in (("train", TrainConfig), ("eval", EvalConfig)):
+        (name,) = STORED_GROUPS[group]
+        typed_config.store(name, schema, group=group)
 
 
 def compose(overrides: list[str]) -> RunConfig:
