@@ -1,7 +1,7 @@
 """Typed Hydra configs: a dataclass schema in the ConfigStore, composed, checked, one line.
 
 A command's schema is a dataclass whose nodes are the project's config dataclasses
-(coopuq.jobs.config.RunConfig for `coopuq`, coopuq.data.cli.BuildConfig for
+(coopuq.jobs.config.RunConfig for `coopuq`, coopuq.data.build_config.BuildConfig for
 `coopuq-dataset build`). Hydra refuses, while it composes, a key the schema has no field for
 and a value of the wrong type; `to_typed` then builds the dataclasses (`OmegaConf.to_object`),
 whose `__post_init__` checks the values. Every refusal becomes one line that names the option

@@ -10,7 +10,7 @@ its world is a scenario too, its size `dataset/size`), `predictor` (PredictorCon
 presets), `train` (TrainConfig), `eval` (EvalConfig), `fusion` (FusionConfig); the `scale`
 presets set them; `window` (WindowConfig) and `episodes` (job=episodes) are plain nodes. The
 nodes `coopuq-dataset build` shares (scale, seed, workers, out_dir, dataset) are its own
-schema, coopuq.data.cli.BuildConfig, which RunConfig extends.
+schema, coopuq.data.build_config.BuildConfig, which RunConfig extends.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from omegaconf import DictConfig
 
 from coopuq import checks, typed_config
-from coopuq.data.cli import BuildConfig
+from coopuq.data.build_config import BuildConfig
 from coopuq.data.windows import WindowConfig
 from coopuq.jobs.episodes import EpisodesConfig
 from coopuq.jobs.groups import SCHEMA, STORED_GROUPS
