@@ -1,9 +1,9 @@
-# coopuq-dataset build [key=value ...]   e.g. scale=smoke out=/tmp/ds seed=1 workers=4
+# coopuq-dataset build [scale=demo] [out=DIR] [seed=0] [workers=2] [dataset.KEY=VALUE ...]
+# The nodes of `coopuq`'s config that a dataset build reads (schema: BuildConfig in
+# coopuq/data/build_config.py, which `coopuq`'s RunConfig extends); `scale=NAME` picks the
+# dataset size of the preset NAME, conf/dataset/size/NAME.yaml.
 defaults:
-  - scale: demo
-  - data: default
+  - coopuq_dataset_config   # the schema (ConfigStore)
+  - dataset: default        # the predictor dataset (DatasetConfig)
+  - dataset/size: demo      # scale=NAME picks conf/dataset/size/NAME.yaml
   - _self_
-
-seed: 0
-out: runs/datasets/${scale.name}-seed${seed}
-workers: ${data.workers}   # build processes; `workers=N` is short for `data.workers=N`

@@ -46,6 +46,7 @@ class EvalConfig:
     persistence: bool = True  # also score the last observed grid held (persistence rows)
 
     def __post_init__(self):
+        checks.tuples_from_lists(self)
         for name in (
             "windows",
             "batch_size",

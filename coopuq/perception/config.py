@@ -8,7 +8,7 @@ neighbours, the delay and the localisation noise are chosen in one place.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from coopuq import checks
 
@@ -54,7 +54,8 @@ class WindowConfig:
     resolution: float = 0.1
     labels: str = FUSED_SCANS
     extra_labels: tuple[str, ...] = ()
-    cache_episodes: int = 64  # per DataLoader worker (WindowDataset only)
+    # per DataLoader worker (WindowDataset only); does not change a trained model
+    cache_episodes: int = field(default=64, metadata={"artifact": False})
 
     def __post_init__(self):
         if self.fusion not in FUSION_MODES:
