@@ -211,15 +211,22 @@ def test_a_short_prediction_job_end_to_end(smoke_cache, capsys):
     cache, out = smoke_cache
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["fusion"] == "none" and metrics["train"]["steps"] == 2
-    (row,) = metrics["rows"]
-    assert len(row["conditions"]["no_delay"]["ssim"]["mean"]) == 5
+    rows = {(r["cooperation"], r["aggregate"]): r for r in metrics["rows"]}
+    assert set(rows) == {("none", "none"), ("persistence", "none")}
+    assert metrics["labels"] == "fused_scans"  # the paper's labels, true occupancy beside
+    for row in rows.values():
+        assert len(row["conditions"]["no_delay"]["ssim"]["mean"]) == 5
+        assert len(row["oracle"]["ssim_authors"]["mean"]) == 5
     ckpt = Path(metrics["checkpoint"])
     assert ckpt.name == "model.pt" and ckpt.with_suffix(".json").is_file()
     for entry in (ckpt.parent, Path(metrics["dataset"])):
         done = json.loads((entry / "DONE.json").read_text())
         assert entry.parent == cache and done["files"]
     assert report_main([str(out), "--no-figure"]) == 0
-    assert "| SOGMP++ | No cooperation | 1 |" in (out / "table1.md").read_text()
+    table = (out / "table1.md").read_text()
+    assert "| SOGMP++ | No cooperation | 1 |" in table
+    assert "| Persistence | Last own grid held | 1 |" in table
+    assert "Scored on true occupancy (oracle labels)" in table
 
 
 def _read_into(stream, sink: list[str]) -> None:

@@ -130,6 +130,7 @@ def test_ctrl_c_in_a_job_is_one_line_and_exit_130(monkeypatch, capsys, tmp_path,
             lambda job: (tmp_path, tmp_path / "model.pt", "dataset-x"),
         )
         monkeypatch.setattr("coopuq.jobs.predict.load_predictor", lambda *a: _Weights())
+        monkeypatch.setattr("coopuq.jobs.predict.evaluation_data", lambda cfg, d: (d, ()))
     monkeypatch.setattr(f"coopuq.jobs.predict.{stage}", interrupted)
     code, err = main(monkeypatch, capsys, tmp_path)
     assert code == 130

@@ -7,15 +7,15 @@ import math
 
 import pytest
 import torch
+from torch import Tensor
+
+from coopuq.models import SUPPORTED, CooperativePredictor, PredictorConfig, SOGMPPredictor
 from coopuq.models.checkpoint import (
     CheckpointMismatchError,
     config_path,
     load_predictor,
     save_predictor,
 )
-from torch import Tensor
-
-from coopuq.models import SUPPORTED, CooperativePredictor, PredictorConfig, SOGMPPredictor
 from coopuq.models.static_maps import (
     accumulated_log_odds,
     log_odds_static_map,

@@ -164,7 +164,7 @@ def rows(jobs: list[dict]) -> list[dict]:
                 job.get("labels"),
             )
             grouped.setdefault(key, []).append(variant)
-    decoders = {k[2] for k in grouped}
+    decoders = {k[2] for k in grouped if k[2] is not None}  # persistence has none
     labels = {k[3] for k in grouped}
     table = []
     for key in sorted(grouped, key=_order):
