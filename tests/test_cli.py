@@ -285,3 +285,38 @@ def test_ctrl_c_during_training_exits_130_and_keeps_nothing(smoke_cache, tmp_pat
     assert not (interrupted[0] / "model.pt").exists()
     assert not (tmp_path / "run" / "metrics.json").exists()
     assert all((d / "DONE.json").exists() for d in cache.glob("dataset-*") if d.is_dir())
+
+
+# --- Table I on a real recording: a trained predictor scored on an imported robot's scans ---
+
+
+def test_a_trained_predictor_is_scored_on_an_imported_recording(smoke_cache, tmp_path):
+    from coopuq.data.importer import import_recording
+    from tests.conftest import REAL_FIXTURES
+
+    bag = REAL_FIXTURES / "hokuyo_indoor_ros2.mcap"
+    if not bag.is_file():
+        pytest.skip(f"real fixtures not found at {REAL_FIXTURES}")
+    recording = tmp_path / "robot"
+    import_recording(bag, recording)
+    cache, smoke_out = smoke_cache
+    out = tmp_path / "run"
+    args = [*tiny(), f"cache_dir={cache}", f"hydra.run.dir={out}", f"eval.dataset={recording}"]
+    r = run(args, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr[-3000:]
+    metrics = json.loads((out / "metrics.json").read_text())
+    trained = json.loads((smoke_out / "metrics.json").read_text())["checkpoint"]
+    assert metrics["checkpoint"] == trained  # the cached predictor, trained on simulation
+    assert metrics["evaluated_on"] == str(recording) and metrics["labels"] == "fused_scans"
+    rows = {(row["cooperation"], row["aggregate"]): row for row in metrics["rows"]}
+    assert set(rows) == {("none", "none"), ("persistence", "none")}
+    for row in rows.values():
+        assert "oracle" not in row  # a recording has no true occupancy
+        ssim = row["conditions"]["no_delay"]["ssim_authors"]["mean"]
+        assert len(ssim) == 5 and all(0.0 <= v <= 1.0 for v in ssim)
+    # persistence on the robot's own scans: a static indoor scene changes little in 0.1 s
+    assert rows[("persistence", "none")]["conditions"]["no_delay"]["iou_authors"]["mean"][0] > 0.3
+    # the oracle cannot be asked of a recording: one line, exit 2, nothing written
+    r = run([*args, "eval.labels=oracle", f"hydra.run.dir={tmp_path / 'no'}"], cwd=tmp_path)
+    assert r.returncode == 2 and "has no true occupancy" in r.stderr.strip().splitlines()[-1]
+    assert not (tmp_path / "no" / "metrics.json").exists()
