@@ -2,11 +2,10 @@
 imports neither Lightning nor anything above the models, so `rl/` can load a predictor without
 them."""
 
-import ast
 from pathlib import Path
 
 import coopuq.models
-from tests.test_sim_layering import imported_modules
+from tests import test_sim_layering as layering
 
 FORBIDDEN = (
     "lightning",
@@ -21,12 +20,7 @@ MODELS_DIR = Path(coopuq.models.__file__).parent
 
 
 def forbidden_imports(path: Path) -> list[str]:
-    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
-    return [
-        name
-        for name in imported_modules(tree, "coopuq.models")
-        if any(name == f or name.startswith(f + ".") for f in FORBIDDEN)
-    ]
+    return layering.forbidden_imports(path, "coopuq.models", FORBIDDEN)
 
 
 def test_models_import_neither_lightning_nor_the_layers_above():

@@ -27,12 +27,16 @@ def imported_modules(tree: ast.AST, package: str) -> list[str]:
     return names
 
 
-def forbidden_imports(path: Path) -> list[str]:
+def forbidden_imports(
+    path: Path, package: str = "coopuq.sim", forbidden: tuple[str, ...] = FORBIDDEN
+) -> list[str]:
+    """The modules in `forbidden` (or below them) that the module at `path` of `package`
+    imports, at any depth of its code."""
     tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
     return [
         name
-        for name in imported_modules(tree, "coopuq.sim")
-        if any(name == f or name.startswith(f + ".") for f in FORBIDDEN)
+        for name in imported_modules(tree, package)
+        if any(name == f or name.startswith(f + ".") for f in forbidden)
     ]
 
 
