@@ -7,7 +7,7 @@ defaults:
 
 # Training is budgeted in steps, so the same commit and seed give the same model; max_time_s
 # is only a guard against a machine far slower than this one (it says so when it fires).
-train: {max_steps: 1200, batch_size: 16, max_time_s: 1200, lr: 0.003, val_every: 400, val_windows: 64}
+train: {max_steps: 500, batch_size: 16, max_time_s: 900, lr: 0.003, val_every: 400, val_windows: 64}
 eval: {windows: 300, batch_size: 32, samples: 4, fps_windows: 20, fps_repeats: 3, bandwidth_steps: 50}
 scenario: {max_steps: 400}                 # job=episodes: 40 s episodes
 episodes: {count: 20, render: {size: 480}}
