@@ -1,5 +1,5 @@
 # One command sets up and runs the main job, one sets up and runs the tests:
-#   make demo     # venv + install + the Table I sweep at the default (demo) scale (about 20 min)
+#   make demo     # venv + install + the Table I sweep at the default (demo) scale (about 30 min)
 #   make test     # venv + install + the test suite
 #   make episode  # venv + install + simulate and render test-scenario episodes
 # TORCH picks the PyTorch build installed before the project (a CPU build by default);
