@@ -290,6 +290,7 @@ def test_ctrl_c_during_training_exits_130_and_keeps_nothing(smoke_cache, tmp_pat
 # --- Table I on a real recording: a trained predictor scored on an imported robot's scans ---
 
 
+@pytest.mark.slow  # ~35 s: it evaluates twice; the default suite stays under 5 minutes
 def test_a_trained_predictor_is_scored_on_an_imported_recording(smoke_cache, tmp_path):
     from coopuq.data.importer import import_recording
     from tests.conftest import REAL_FIXTURES
