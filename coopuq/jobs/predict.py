@@ -202,20 +202,21 @@ def run(cfg: RunConfig) -> dict:
     return metrics
 
 
-# the persistence baseline of each job's mode, and its `aggregate` name in Table I's rows
-PERSISTENCE = {"none": ("none", "none"), "early": ("early", "none"), "late": ("late", "max")}
+# job mode -> (the aggregate of its persistence baseline, that row's `aggregate` in Table I)
+PERSISTENCE = {"none": ("none", "none"), "early": ("none", "early"), "late": ("max", "max")}
 
 
 def _persistence_row(cfg: RunConfig, root: Path, extra_labels: tuple[str, ...]) -> dict:
     """The last observed grid held over the horizon, for the job's mode (own grids for none,
     early-fused grids for early, the max of the warped grids for late)."""
-    fusion, aggregate = PERSISTENCE[cfg.fusion.mode]
+    fusion = cfg.fusion.mode
+    aggregate, row_name = PERSISTENCE[fusion]
     model = PersistencePredictor(cfg.dataset.future, fusion, aggregate)
     window = window_config(cfg, fusion, aggregate, cfg.eval.labels, extra_labels)
     conditions, by_labels = evaluate_metrics(model, root, window, cfg.eval, split=cfg.eval.split)
     return {
         "cooperation": "persistence",
-        "aggregate": {"none": "none", "early": "early", "late": "max"}[cfg.fusion.mode],
+        "aggregate": row_name,
         "decoder": None,
         "conditions": conditions,
         **by_labels,
