@@ -88,6 +88,7 @@ def test_bad_values_give_one_line_and_exit_2(tmp_path):
     assert not (tmp_path / "x" / "metrics.json").exists()
 
 
+@pytest.mark.slow  # 10 s: builds a wheel
 def test_wheel_ships_the_configs(tmp_path):
     wheel_dir = tmp_path / "wheel"
     r = subprocess.run(

@@ -17,11 +17,12 @@ from tests.dataset_fixtures import error_line, run_main
 
 pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
 
-# Many short shards: the build is still running well after its first shard lands.
+# Many short shards: the build is still running well after its first shard lands (it is
+# stopped long before it could finish: 300 episodes were done in 30 s on a quiet machine).
 BUSY = [
     "scale=smoke",
     "dataset.steps=40",
-    "dataset.episodes.train=300",
+    "dataset.episodes.train=3000",
     "dataset.episodes.test=0",
     "seed=3",
     "workers=2",

@@ -65,6 +65,7 @@ def test_windows_over_a_real_recording_use_future_scans(hokuyo):
         WindowDataset(hokuyo, "test", WindowConfig(labels="oracle"))
 
 
+@pytest.mark.slow  # 18 s; the broken index's recovery itself is tests/test_recordings.py
 def test_mcap_and_the_broken_index_bag_give_the_same_scans(hokuyo, tmp_path):
     ref, _, _ = episode(hokuyo)
     for name in ("hokuyo_indoor_ros2.mcap", "hokuyo_indoor_ros1_bad_index.bag"):
