@@ -4,6 +4,9 @@
 #     writes table1.{md,csv,tex} into the sweep directory when the multirun ends.
 #   job=episodes: simulate `scenario` episodes with `episodes.policy`, render the first, print
 #     every robot's events and the navigation statistics.
+#   job=policy: train a Table II method's policy (`policy=perception|prediction|
+#     cmarl_uncertainty|coopuq`, `fusion=none|late|early`) with MAPPO or MAPPO-Lagrangian;
+#     cached, resumable, writes progress.csv, learning_curves.png and metrics.json.
 # Every option is typed: the schema is coopuq.jobs.config.RunConfig, whose nodes are the
 # project's config dataclasses (EnvConfig, DatasetConfig, PredictorConfig, TrainConfig, ...);
 # an option not set in these files has the default written there. `coopuq --cfg job` prints
@@ -15,7 +18,10 @@ defaults:
   - predictor: demo        # SOGMP++ widths: smoke, demo, paper (PredictorConfig's presets)
   - train: default         # TrainConfig
   - eval: default          # EvalConfig
-  - fusion: early          # job=predict: the cooperation (FusionConfig)
+  - fusion: early          # job=predict: the cooperation (FusionConfig); job=policy: the predictor's
+  - algo: mappo            # job=policy: mappo, mappo_lag (AlgoConfig; each policy picks one)
+  - net: demo              # job=policy: the policy network's widths (PolicyNetConfig's presets)
+  - policy: coopuq         # job=policy: the Table II method (PolicyConfig; sets algo)
   - scale: demo            # sizes of everything: smoke, demo, cpu, paper (sets the groups above)
   - _self_
   - experiment: null

@@ -3,9 +3,11 @@
 # other groups; any of them can still be overridden.
 defaults:
   - /dataset/size: cpu     # conf/dataset/size/cpu.yaml: the dataset, and `scale: cpu`
+  - override /net: demo
   - override /predictor: demo
 
 train: {max_steps: 20000, batch_size: 32, val_every: 2000, val_windows: 1024}
 eval: {windows: 10000, batch_size: 32, samples: 8, fps_windows: 100, fps_repeats: 3, bandwidth_steps: 200}
 scenario: {max_steps: 400}
 episodes: {count: 200, render: {size: 640}}
+rl: {num_envs: 8, rollout: 200, total_env_steps: 1500000, checkpoint_every: 5}

@@ -8,7 +8,10 @@ once, with its default, and nothing else to write.
 Groups (`conf/<group>/` or the ConfigStore): `scenario` (EnvConfig), `dataset` (DatasetConfig;
 its world is a scenario too, its size `dataset/size`), `predictor` (PredictorConfig's
 presets), `train` (TrainConfig), `eval` (EvalConfig), `fusion` (FusionConfig); the `scale`
-presets set them; `window` (WindowConfig) and `episodes` (job=episodes) are plain nodes. The
+presets set them; `window` (WindowConfig) and `episodes` (job=episodes) are plain nodes.
+job=policy reads `policy` (PolicyConfig, one YAML per Table II method, which also picks
+`algo`), `algo` (AlgoConfig: mappo, mappo_lag), `net` (PolicyNetConfig's presets), `cost`
+(eq. 12) and `rl` (RLConfig). The
 nodes `coopuq-dataset build` shares (scale, seed, workers, out_dir, dataset) are its own
 schema, coopuq.data.build_config.BuildConfig, which RunConfig extends.
 """
@@ -27,7 +30,10 @@ from coopuq.jobs.groups import SCHEMA, STORED_GROUPS
 from coopuq.jobs.predict import FusionConfig
 from coopuq.lit.evaluate import EvalConfig
 from coopuq.lit.train import TrainConfig
+from coopuq.models.policy import PolicyNetConfig
 from coopuq.models.sogmp import PredictorConfig
+from coopuq.rl.config import AlgoConfig, PolicyConfig, RLConfig
+from coopuq.rl.cost import CostConfig
 from coopuq.sim.scenarios import EnvConfig
 
 
@@ -45,6 +51,11 @@ class RunConfig(BuildConfig):
     train: TrainConfig = field(default_factory=TrainConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     episodes: EpisodesConfig = field(default_factory=EpisodesConfig)  # job=episodes
+    policy: PolicyConfig = field(default_factory=PolicyConfig)  # job=policy: a Table II method
+    algo: AlgoConfig = field(default_factory=AlgoConfig)  # job=policy: MAPPO(-Lagrangian)
+    net: PolicyNetConfig = field(default_factory=PolicyNetConfig.demo)  # the policy's widths
+    cost: CostConfig = field(default_factory=CostConfig)  # eq. 12
+    rl: RLConfig = field(default_factory=RLConfig)  # job=policy: the training run
 
     def __post_init__(self):
         from coopuq.jobs.registry import job_named
@@ -61,6 +72,8 @@ def register() -> None:
     typed_config.store(SCHEMA, RunConfig)
     for name in STORED_GROUPS["predictor"]:
         typed_config.store(name, getattr(PredictorConfig, name)(), group="predictor")
+    for name in STORED_GROUPS["net"]:
+        typed_config.store(name, getattr(PolicyNetConfig, name)(), group="net")
     for group, schema in (("train", TrainConfig), ("eval", EvalConfig)):
         (name,) = STORED_GROUPS[group]
         typed_config.store(name, schema, group=group)

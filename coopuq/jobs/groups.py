@@ -12,6 +12,7 @@ from __future__ import annotations
 SCHEMA = "coopuq_config"  # the ConfigStore name config.yaml's defaults list starts with
 STORED_GROUPS = {
     "predictor": ("smoke", "demo", "paper"),  # PredictorConfig.smoke(), .demo(), .paper()
+    "net": ("smoke", "demo", "paper"),  # PolicyNetConfig.smoke(), .demo(), .paper()
     "train": ("default",),  # TrainConfig()
     "eval": ("default",),  # EvalConfig()
 }

@@ -12,7 +12,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from coopuq.jobs import episodes, predict
+from coopuq.jobs import episodes, policy, predict
+from coopuq.rl.config import PolicyConfig
 
 
 @dataclass(frozen=True)
@@ -40,6 +41,13 @@ JOBS: dict[str, Job] = {
             schema=episodes.EpisodesConfig,
             run=episodes.run,
             summary="simulate `scenario` episodes with a policy, render, print statistics",
+        ),
+        Job(
+            "policy",
+            node="policy",
+            schema=PolicyConfig,
+            run=policy.run,
+            summary="train a Table II policy (MAPPO / MAPPO-Lagrangian) with the predictor in the loop",
         ),
     )
 }

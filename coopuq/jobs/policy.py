@@ -1,0 +1,146 @@
+"""job=policy: train one Table II method's policy (MAPPO or MAPPO-Lagrangian), cached.
+
+    coopuq job=policy fusion=early policy=coopuq        # CoopUQ: early fusion, eq. 10-11
+    coopuq job=policy fusion=none policy=perception     # perception only, MAPPO
+
+The predictor the observation needs is the predict pipeline's cached checkpoint for the same
+fusion mode and scale (built if missing: coopuq.jobs.predict.prepare), loaded frozen and handed
+to coopuq.rl, which never imports Lightning or the jobs. The policy itself is an artifact too,
+cached under a key of every field that changes it (`policy-<method>-<hash>` in cache_dir), and
+trained in place: rerunning the same command after an interruption (Ctrl-C, SIGKILL) resumes
+from the newest checkpoint there. The job's own directory gets metrics.json, progress.csv and
+learning_curves.png.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import torch
+
+from coopuq import checks
+from coopuq.io import write_json_atomic
+from coopuq.models.checkpoint import load_predictor
+from coopuq.models.cooperative import CooperativePredictor
+from coopuq.pipeline.artifacts import ArtifactStore
+from coopuq.pipeline.recipes import Recipe, artifact_config
+from coopuq.rl.config import PolicyConfig
+from coopuq.rl.observations import map_layout
+from coopuq.rl.train import PolicySetup, train_policy
+from coopuq.sim.scenarios import load_scenario
+
+if TYPE_CHECKING:
+    from coopuq.jobs.config import RunConfig
+
+RESULTS = ("progress.csv", "learning_curves.png")
+
+
+def setup_for(cfg: RunConfig) -> PolicySetup:
+    """The typed pieces of one run, checked against each other."""
+    from coopuq.jobs.predict import window_config
+
+    policy, fusion = cfg.policy, cfg.fusion.mode
+    if fusion == "middle":
+        raise ValueError("job=policy takes fusion=none, early or late (middle: Table I only)")
+    aggregate = policy.aggregate(fusion)
+    env_overrides = {} if cfg.rl.max_steps is None else {"max_steps": cfg.rl.max_steps}
+    env = load_scenario(cfg.rl.scenario, **env_overrides)
+    if env.num_robots != cfg.dataset.env.num_robots:
+        raise ValueError(
+            f"scenario {cfg.rl.scenario!r} has {env.num_robots} robots, the predictor's "
+            f"dataset {cfg.dataset.env.num_robots}"
+        )
+    window = window_config(cfg, fusion, aggregate, cfg.window.labels)
+    window = dataclasses.replace(window, delay=policy.delay, max_delay=None)
+    observation = policy.observation(aggregate)
+    frames, channels = map_layout(observation, window)
+    net = dataclasses.replace(cfg.net, map_frames=frames, map_channels=channels)
+    cost = dataclasses.replace(cfg.cost, dt=env.dt)
+    return PolicySetup(env, window, observation, net, cfg.algo, cost, cfg.rl, fusion, aggregate)
+
+
+def policy_recipe(setup: PolicySetup, policy: PolicyConfig, predictor_key: str | None, build):
+    config = {
+        "method": policy.method,
+        "predictor": predictor_key,
+        **{f.name: artifact_config(getattr(setup, f.name)) for f in dataclasses.fields(setup)},
+    }
+    return Recipe(kind=f"policy-{policy.method}", config=config, build=build, resumable=True)
+
+
+def frozen_predictor(cfg: RunConfig, setup: PolicySetup) -> tuple[CooperativePredictor, str]:
+    """The cached predictor of the predict pipeline for this fusion mode, frozen."""
+    from coopuq.jobs.predict import TRAINED_AS, prepare
+
+    trained_as = TRAINED_AS[setup.fusion]
+    fusion = dataclasses.replace(cfg.fusion, mode=setup.fusion)
+    _, ckpt, _ = prepare(dataclasses.replace(cfg, fusion=fusion))
+    trained = load_predictor(ckpt, cfg.predictor, trained_as)
+    model = CooperativePredictor(cfg.predictor, setup.fusion, setup.aggregate)
+    model.load_state_dict(trained.state_dict())
+    model.eval().requires_grad_(False)
+    return model, ckpt.parent.name
+
+
+def run(cfg: RunConfig) -> dict:
+    torch.set_num_threads(cfg.threads)
+    t0 = time.perf_counter()
+    setup = setup_for(cfg)
+    out = Path(cfg.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    predictor, predictor_key = (None, None)
+    if cfg.policy.uses_predictor:
+        predictor, predictor_key = frozen_predictor(cfg, setup)
+    trained_as = {
+        "net": dataclasses.asdict(setup.net),
+        "observation": dataclasses.asdict(setup.observation),
+        "fusion": setup.fusion,
+        "aggregate": setup.aggregate,
+        "predictor": predictor_key,
+    }
+    summary = {}
+
+    def build(directory: Path) -> None:
+        key = json.loads(json.dumps(checks.json_ready(recipe.config)))
+        summary.update(train_policy(setup, directory, predictor, trained_as, key))
+
+    recipe = policy_recipe(setup, cfg.policy, predictor_key, build)
+    policy_dir = ArtifactStore(cfg.cache_dir).make(recipe)
+    for name in RESULTS:
+        if (policy_dir / name).is_file():
+            shutil.copyfile(policy_dir / name, out / name)
+    rows = _read_rows(policy_dir / "progress.csv")
+    last = rows[-1] if rows else {}
+    metrics = {
+        "job": "policy",
+        "method": cfg.policy.method,
+        "algo": cfg.algo.name,
+        "fusion": setup.fusion,
+        "aggregate": setup.aggregate,
+        "obs": setup.observation.obs,
+        "seed": cfg.rl.seed,
+        "iterations": len(rows),
+        "env_steps": int(float(last.get("env_steps", 0) or 0)),
+        "final": last,
+        "policy": str(policy_dir / "policy.pt"),
+        "predictor": predictor_key,
+        "reused": not summary,
+        "elapsed_s": time.perf_counter() - t0,
+    }
+    write_json_atomic(out / "metrics.json", checks.json_ready(metrics), owner="policy")
+    print(f"policy   {policy_dir / 'policy.pt'}\nmetrics  {out / 'metrics.json'}")
+    return metrics
+
+
+def _read_rows(path: Path) -> list[dict]:
+    import csv
+
+    if not path.is_file():
+        return []
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))

@@ -1,0 +1,160 @@
+"""The options of policy training: the `algo`, `policy` and `rl` nodes (and `cost`, `net`).
+
+- `algo` (AlgoConfig; conf/algo/{mappo,mappo_lag}.yaml): MAPPO's settings, with the authors'
+  values as defaults (authors_code_facts.md, "MAPPO settings in effect"), and the Lagrange
+  multiplier of MAPPO-Lagrangian (eq. 15).
+- `policy` (PolicyConfig; conf/policy/<method>.yaml, one per Table II method): what the policy
+  observes and which algorithm trains it. The predictor's cooperation is `fusion.mode`.
+- `rl` (RLConfig): the training run itself (world, environments, budget, checkpoints, seed).
+- `cost` (coopuq.rl.cost.CostConfig): the constants of eq. 12.
+- `net` (coopuq.models.policy.PolicyNetConfig; presets smoke/demo/paper): the widths.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from coopuq import checks
+from coopuq.rl.lagrange import LagrangeConfig
+from coopuq.rl.observations import ObservationConfig
+
+ALGORITHMS = ("mappo", "mappo_lag")
+OBSERVATIONS = ("perception", "prediction", "uncertainty")
+LOGGERS = ("csv", "wandb")
+
+
+@dataclass(frozen=True)
+class AlgoConfig:
+    """MAPPO (and MAPPO-Lagrangian with name=mappo_lag); defaults as the authors ran MAPPO."""
+
+    name: str = "mappo"
+    lr: float = 5e-4  # actor and critic, decayed linearly to 0 over the run
+    lr_decay: bool = True
+    adam_eps: float = 1e-5
+    epochs: int = 5
+    minibatches: int = 10
+    chunk: int = 20  # recurrent chunk length (steps); 2 s at our 10 Hz, 4 s at the authors' 5 Hz
+    clip: float = 0.2
+    entropy: float = 0.01
+    value_coef: float = 0.5
+    huber_delta: float = 10.0
+    value_clip: bool = True
+    max_grad_norm: float = 0.5
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    value_norm: bool = True
+    advantage_norm: bool = True
+    lagrange: LagrangeConfig = field(default_factory=LagrangeConfig)  # mappo_lag only
+
+    def __post_init__(self):
+        checks.choice("algo.name", self.name, ALGORITHMS)
+        for name in ("lr", "adam_eps", "clip", "huber_delta", "max_grad_norm"):
+            checks.number(f"algo.{name}", getattr(self, name), strict=True)
+        for name in ("entropy", "value_coef"):
+            checks.number(f"algo.{name}", getattr(self, name))
+        for name in ("gamma", "gae_lambda"):
+            if checks.number(f"algo.{name}", getattr(self, name)) > 1:
+                raise ValueError(f"algo.{name} must be in [0, 1], got {getattr(self, name)!r}")
+        for name in ("epochs", "minibatches", "chunk"):
+            checks.integer(f"algo.{name}", getattr(self, name), minimum=1)
+        for name in ("lr_decay", "value_clip", "value_norm", "advantage_norm"):
+            checks.flag(f"algo.{name}", getattr(self, name))
+
+    @property
+    def constrained(self) -> bool:
+        return self.name == "mappo_lag"
+
+
+@dataclass(frozen=True)
+class PolicyConfig:
+    """One Table II method: the observation variant (§V-B) and the algorithm that trains it.
+
+    obs: perception (the past τ grids, no predictor), prediction (the current grid and the h
+    forecasts), uncertainty (forecasts and uncertainty maps). uncertainty_fusion: fuse the
+    neighbours' forecasts and maps by eq. 10–11 (needs fusion=early or late; with early this
+    is CoopUQ); without it the uncertainty map is the ego's own (eq. 9).
+    """
+
+    method: str = "coopuq"  # the name Table II prints
+    obs: str = "uncertainty"
+    uncertainty_fusion: bool = True
+    uncertainty_input: str = "channels"  # channels (the paper) | added (the authors' code)
+    samples: int = 4  # M forecasts per robot-step (the authors: 8)
+    delay: int = 0  # message delay in steps during training (evaluation: 0 and 2)
+
+    def __post_init__(self):
+        checks.choice("policy.obs", self.obs, OBSERVATIONS)
+        checks.flag("policy.uncertainty_fusion", self.uncertainty_fusion)
+        if self.uncertainty_fusion and self.obs != "uncertainty":
+            raise ValueError(
+                f"policy.uncertainty_fusion needs policy.obs=uncertainty, got {self.obs!r}"
+            )
+        self.observation(self.aggregate("early"))  # validates the remaining fields
+
+    def aggregate(self, fusion: str) -> str:
+        """How the predictor of cooperation `fusion` fuses forecasts for this observation."""
+        if self.uncertainty_fusion:
+            if fusion not in ("early", "late"):
+                raise ValueError(
+                    f"policy {self.method!r} fuses forecasts by uncertainty: it needs "
+                    f"fusion=early or fusion=late, got fusion={fusion}"
+                )
+            return "uncertainty"
+        if self.obs == "perception":
+            return "none"
+        return "max" if fusion == "late" else "none"
+
+    def observation(self, aggregate: str) -> ObservationConfig:
+        return ObservationConfig(
+            obs=self.obs,
+            uncertainty_input=self.uncertainty_input,
+            samples=self.samples,
+            delay=self.delay,
+        )
+
+    @property
+    def uses_predictor(self) -> bool:
+        return self.obs != "perception"
+
+
+@dataclass(frozen=True)
+class RLConfig:
+    """One training run: the world, the environments, the budget, checkpoints and the seed.
+
+    Envs are reset at every checkpoint (every `checkpoint_every` iterations), in the
+    uninterrupted run too, so a run resumed from a checkpoint continues as the uninterrupted
+    one does; the episodes cut there end as truncated and bootstrap from the value.
+    """
+
+    scenario: str = "train"  # conf/scenario/<name>.yaml
+    max_steps: int | None = None  # episode length override (steps; the scenario's: 40 s)
+    num_envs: int = 8
+    workers: int = field(default=0, metadata={"artifact": False})  # env processes (0: inline)
+    rollout: int = 128  # steps per environment per iteration
+    total_env_steps: int = 100_000  # the budget: environment steps over all environments
+    checkpoint_every: int = 5  # iterations
+    seed: int = 0  # training seed (envs, init, sampling); a multirun over it gives seeds
+    max_time_s: float | None = field(default=None, metadata={"artifact": False})
+    log: str = field(default="csv", metadata={"artifact": False})
+    progress: bool = field(default=True, metadata={"artifact": False})
+    accelerator: str = field(default="cpu", metadata={"artifact": False})
+
+    def __post_init__(self):
+        checks.integer("rl.num_envs", self.num_envs, minimum=1)
+        checks.integer("rl.workers", self.workers, minimum=0)
+        checks.integer("rl.rollout", self.rollout, minimum=1)
+        checks.integer("rl.total_env_steps", self.total_env_steps, minimum=1)
+        checks.integer("rl.checkpoint_every", self.checkpoint_every, minimum=1)
+        checks.integer("rl.seed", self.seed, minimum=0)
+        if self.max_steps is not None:
+            checks.integer("rl.max_steps", self.max_steps, minimum=1)
+        if self.max_time_s is not None:
+            checks.number("rl.max_time_s", self.max_time_s, strict=True)
+        checks.choice("rl.log", self.log, LOGGERS)
+        checks.flag("rl.progress", self.progress)
+        checks.choice("rl.accelerator", self.accelerator, ("cpu", "cuda", "auto"))
+
+    @property
+    def iterations(self) -> int:
+        per_iteration = self.num_envs * self.rollout
+        return max(1, -(-self.total_env_steps // per_iteration))

@@ -1,0 +1,147 @@
+"""What training reports: episode outcomes, the per-iteration CSV and the learning curves.
+
+`progress.csv` has one row per iteration (`COLUMNS`); every column but the timing ones is the
+same for the same config and seed. On resume the rows after the checkpoint are dropped, so the
+file reads as the uninterrupted run's. `learning_curves.png` plots SR, return, cost against ε
+and λ over environment steps.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+
+from coopuq.io import write_text_atomic
+from coopuq.sim.events import COLLISIONS, EVENTS, GOAL
+
+COLUMNS = (
+    "iteration",
+    "env_steps",
+    "agent_steps",
+    "episodes",
+    "return",
+    "sr",
+    "cr",
+    "cost",
+    "lambda",
+    "cost_limit",
+    "entropy",
+    "kl",
+    "clip_fraction",
+    "policy_loss",
+    "value_loss",
+    "cost_value_loss",
+    "lr",
+    "agent_steps_per_s",
+    "wall_s",
+)
+TIMING = ("agent_steps_per_s", "wall_s")
+_GOAL, _COLLISIONS = EVENTS.index(GOAL), [EVENTS.index(c) for c in COLLISIONS]
+
+
+class EpisodeTracker:
+    """Per-robot returns of the running episodes, and the outcomes of those that ended."""
+
+    def __init__(self, num_envs: int, num_robots: int):
+        self.returns = np.zeros((num_envs, num_robots))
+        self.finished: list[tuple[int, float]] = []  # (event index, return) per robot
+
+    def record(self, rewards, acted, terminated, truncated, events) -> None:
+        """One step: rewards (E, R) of the robots that acted (E, R bool); a robot whose
+        episode ended (terminated or truncated) adds its outcome and starts from 0."""
+        self.returns += np.where(acted, rewards, 0.0)
+        ended = acted & (terminated | truncated)
+        for e, r in zip(*np.nonzero(ended), strict=True):
+            self.finished.append((int(events[e, r]), float(self.returns[e, r])))
+            self.returns[e, r] = 0.0
+
+    def reset_running(self) -> None:
+        """Envs were reset (a checkpoint boundary): the cut episodes are not outcomes."""
+        self.returns[:] = 0.0
+
+    def summary(self) -> dict:
+        """episodes, mean return, SR and CR of the robots whose episode ended; then clears."""
+        done, self.finished = self.finished, []
+        if not done:
+            return {"episodes": 0, "return": math.nan, "sr": math.nan, "cr": math.nan}
+        events = np.array([e for e, _ in done])
+        return {
+            "episodes": len(done),
+            "return": float(np.mean([r for _, r in done])),
+            "sr": float(np.mean(events == _GOAL)),
+            "cr": float(np.mean(np.isin(events, _COLLISIONS))),
+        }
+
+
+class ProgressLog:
+    """progress.csv in `out_dir`, appended one row per iteration."""
+
+    def __init__(self, out_dir: Path, resume_after: int | None = None):
+        self.path = Path(out_dir) / "progress.csv"
+        kept = [r for r in self.rows() if int(r["iteration"]) <= (resume_after or 0)]
+        if resume_after is None:
+            kept = []
+        lines = [",".join(COLUMNS)] + [",".join(r[c] for c in COLUMNS) for r in kept]
+        write_text_atomic(self.path, "\n".join(lines) + "\n", owner="progress")
+
+    def rows(self) -> list[dict]:
+        if not self.path.is_file():
+            return []
+        with self.path.open(newline="") as f:
+            return list(csv.DictReader(f))
+
+    def append(self, row: dict) -> None:
+        with self.path.open("a") as f:
+            f.write(",".join(_format(row.get(c)) for c in COLUMNS) + "\n")
+
+
+def _format(value) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return ""
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    return str(value)
+
+
+def plot_learning_curves(rows: list[dict], path: Path, title: str) -> Path:
+    """SR and return, and cost against ε with λ, over environment steps (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    def column(name):
+        return np.array([float(r[name]) if r.get(name) not in ("", None) else np.nan for r in rows])
+
+    steps = column("env_steps")
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    axes[0].plot(steps, column("sr"), marker=".", label="SR")
+    axes[0].plot(steps, column("cr"), marker=".", label="CR")
+    axes[0].set(ylim=(-0.02, 1.02), title="episodes ended in each iteration", ylabel="rate")
+    axes[0].legend()
+    axes[1].plot(steps, column("return"), marker=".", color="tab:green")
+    axes[1].set(title="mean episode return (per robot)", ylabel="return")
+    axes[2].plot(steps, column("cost"), marker=".", color="tab:red", label="cost per step")
+    limit = column("cost_limit")
+    if np.isfinite(limit).any():
+        axes[2].plot(steps, limit, ls="--", color="k", label="ε")
+    axes[2].set(title="cost (eq. 12) and λ", ylabel="cost per step")
+    lam = column("lambda")
+    if np.isfinite(lam).any():
+        twin = axes[2].twinx()
+        twin.plot(steps, lam, color="tab:purple", label="λ")
+        twin.set_ylabel("λ", color="tab:purple")
+    axes[2].legend(loc="upper left")
+    for ax in axes:
+        ax.set_xlabel("environment steps")
+        ax.grid(alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    tmp = Path(path).with_suffix(".tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    tmp.replace(path)
+    return Path(path)

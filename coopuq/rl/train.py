@@ -1,0 +1,351 @@
+"""MAPPO and MAPPO-Lagrangian (eq. 15): the whole rollout-and-update loop, top to bottom.
+
+One iteration: every robot of E environments acts for `rl.rollout` steps (one batched,
+frozen predictor forward and one batched policy forward per step, coopuq.rl.observations),
+rewards (eq. 13–14) come from the env and costs (eq. 12) from the fused forecast and
+uncertainty each robot sees after its action; GAE per robot (truncation bootstraps, termination
+does not); then `algo.epochs` passes over recurrent chunks of `algo.chunk` steps in
+`algo.minibatches` minibatches, PPO's clipped surrogate on the reward advantage (MAPPO) or on
+(A_r − λ·A_c)/(1 + λ) (MAPPO-Lagrangian), clipped Huber value losses, and finally one update
+of λ from the rollout's mean per-step cost against ε (`algo.lagrange.cost_limit`).
+
+Checkpoints (coopuq.rl.checkpoint) are written every `rl.checkpoint_every` iterations, where
+the environments are also reset (in every run, so a resumed run continues as the
+uninterrupted one; the episodes cut there end as truncated and bootstrap from the value).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import defaultdict
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from coopuq.models.cooperative import CooperativePredictor
+from coopuq.models.policy import Actor, Critic, PolicyNetConfig
+from coopuq.perception.config import WindowConfig
+from coopuq.rl.buffer import RolloutBuffer
+from coopuq.rl.checkpoint import load_training_state, save_policy, save_training_state
+from coopuq.rl.config import AlgoConfig, RLConfig
+from coopuq.rl.cost import CostConfig, prediction_cost
+from coopuq.rl.lagrange import make_lagrangian
+from coopuq.rl.losses import (
+    approx_kl,
+    clip_fraction,
+    clipped_surrogate,
+    lagrangian_advantage,
+    value_loss,
+)
+from coopuq.rl.normalizer import ValueNormalizer
+from coopuq.rl.observations import ObservationConfig, PolicyObservations
+from coopuq.rl.progress import EpisodeTracker, ProgressLog, plot_learning_curves
+from coopuq.rl.returns import gae, normalize_advantages
+from coopuq.rl.vector_env import VectorEnv
+from coopuq.sim.scenarios import EnvConfig
+
+NET_INPUTS = ("maps", "ego", "neighbors", "neighbor_mask")
+
+
+class TrainingDiverged(RuntimeError):
+    """A loss became NaN or infinite."""
+
+
+@dataclass(frozen=True)
+class PolicySetup:
+    """Everything one training run is made of, as typed objects (built by coopuq.jobs)."""
+
+    env: EnvConfig
+    window: WindowConfig  # the predictor's windows (fusion mode, τ, h, K, radius)
+    observation: ObservationConfig
+    net: PolicyNetConfig  # map_frames and map_channels set for the observation
+    algo: AlgoConfig
+    cost: CostConfig
+    rl: RLConfig
+    fusion: str  # the predictor's cooperation (none for perception without cooperation)
+    aggregate: str  # its forecast fusion: none, max or uncertainty
+
+
+def masked_mean(x: Tensor, valid: Tensor) -> Tensor:
+    return (x * valid).sum() / valid.sum().clamp(min=1)
+
+
+def flat(obs: dict, keys=NET_INPUTS) -> dict[str, Tensor]:
+    """(E, R, ...) arrays → (E·R, ...) float tensors."""
+    return {k: torch.as_tensor(np.asarray(obs[k]), dtype=torch.float32).flatten(0, 1) for k in keys}
+
+
+def step_costs(obs: dict, observed: np.ndarray, cfg: CostConfig, resolution: float) -> np.ndarray:
+    """Eq. 12 for every robot that is observed after the step, 0 for the others: (E·R,)."""
+    if "pred" not in obs:
+        return np.zeros(observed.size)
+    pred = torch.as_tensor(np.asarray(obs["pred"])).flatten(0, 1)
+    unc = torch.as_tensor(np.asarray(obs["unc"])).flatten(0, 1)
+    return np.where(observed.reshape(-1), prediction_cost(pred, unc, cfg, resolution).numpy(), 0.0)
+
+
+def check_finite(iteration: int, **losses: Tensor) -> None:
+    for name, value in losses.items():
+        if not torch.isfinite(value):
+            raise TrainingDiverged(
+                f"iteration {iteration}: the {name} is {value.item()}; training stopped "
+                "(try a lower algo.lr or algo.max_grad_norm)"
+            )
+
+
+def training_state(actor, critic, opts, norms, lagrangian, iteration: int) -> dict:
+    return {
+        "iteration": torch.tensor(iteration),
+        "actor": actor.state_dict(),
+        "critic": critic.state_dict(),
+        "actor_optim": opts[0].state_dict(),
+        "critic_optim": opts[1].state_dict(),
+        "value_norm": norms[0].state_dict(),
+        "cost_value_norm": norms[1].state_dict(),
+        "lagrangian": lagrangian.state_dict(),
+        "torch_rng": torch.get_rng_state(),
+    }
+
+
+def segment_seed(seed: int, iteration: int) -> int:
+    """The env seed of the checkpoint segment starting at `iteration`."""
+    return int(np.random.SeedSequence([seed, iteration]).generate_state(1)[0])
+
+
+def ppo_update(actor, critic, opts, buffer, algo: AlgoConfig, lam: float, iteration: int):
+    """algo.epochs passes of minibatched recurrent-chunk updates; returns mean statistics."""
+    stats = defaultdict(list)
+    for _ in range(algo.epochs):
+        for mb in buffer.minibatches(algo.chunk, algo.minibatches):
+            valid = mb.valid.float()
+            log_probs, entropy = actor.evaluate(mb.obs, mb.actor_hidden, mb.starts, mb.actions)
+            advantage = mb.advantages
+            if algo.constrained:
+                advantage = lagrangian_advantage(mb.advantages, mb.cost_advantages, lam)
+            policy_loss = clipped_surrogate(log_probs, mb.log_probs, advantage, algo.clip, valid)
+            entropy_mean = masked_mean(entropy, valid)
+            actor_loss = policy_loss - algo.entropy * entropy_mean
+            values, _ = critic.values_sequence(mb.obs, mb.critic_hidden, mb.starts)
+            clip = algo.clip if algo.value_clip else math.inf
+            v_loss = value_loss(
+                values["reward"], mb.values, mb.returns, clip, algo.huber_delta, valid
+            )
+            c_loss = torch.zeros(())
+            if algo.constrained:
+                c_loss = value_loss(
+                    values["cost"], mb.cost_values, mb.cost_returns, clip, algo.huber_delta, valid
+                )
+            critic_loss = algo.value_coef * (v_loss + c_loss)
+            check_finite(iteration, policy_loss=actor_loss, value_loss=critic_loss)
+            for opt, loss, net in ((opts[0], actor_loss, actor), (opts[1], critic_loss, critic)):
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                nn.utils.clip_grad_norm_(net.parameters(), algo.max_grad_norm)
+                opt.step()
+            with torch.no_grad():
+                stats["policy_loss"].append(policy_loss.item())
+                stats["value_loss"].append(v_loss.item())
+                stats["cost_value_loss"].append(c_loss.item())
+                stats["entropy"].append(entropy_mean.item())
+                stats["kl"].append(approx_kl(log_probs, mb.log_probs, valid).item())
+                stats["clip_fraction"].append(
+                    clip_fraction(log_probs, mb.log_probs, algo.clip, valid).item()
+                )
+    return {k: float(np.mean(v)) for k, v in stats.items()}
+
+
+def compute_targets(buffer, last_values, last_cost_values, norms, algo: AlgoConfig) -> None:
+    """GAE and returns for reward and cost; normalised targets stored in the buffer."""
+    for which, raw, last, norm in (
+        ("", buffer.values, last_values, norms[0]),
+        ("cost_", buffer.cost_values, last_cost_values, norms[1]),
+    ):
+        rewards = buffer.costs if which else buffer.rewards
+        values = norm.denormalize(raw) if algo.value_norm else raw
+        last = norm.denormalize(last) if algo.value_norm else last
+        adv, ret = gae(
+            rewards,
+            values,
+            buffer.next_values(values, last),
+            buffer.terminated,
+            buffer.truncated,
+            buffer.valid,
+            algo.gamma,
+            algo.gae_lambda,
+        )
+        if algo.value_norm:
+            norm.update(ret, buffer.valid)
+            ret = norm.normalize(ret)
+        if algo.advantage_norm:
+            # the cost advantage is only centred (as OmniSafe): its scale is λ's business
+            adv = normalize_advantages(adv, buffer.valid) if not which else adv - masked_mean(
+                adv, buffer.valid.float()
+            ) * buffer.valid
+        setattr(buffer, f"{which}advantages", adv.float())
+        setattr(buffer, f"{which}returns", ret.float())
+
+
+def train_policy(
+    setup: PolicySetup,
+    out_dir: Path,
+    predictor: CooperativePredictor | None = None,
+    trained_as: dict | None = None,
+    config_key: dict | None = None,
+    stop_after: int | None = None,
+) -> dict:
+    """Train (or resume) the policy of `setup` in `out_dir`; returns the final summary.
+
+    predictor: the frozen predictor for the prediction and uncertainty observations.
+    config_key: the run's defining config (a resumed checkpoint must match it).
+    stop_after: stop after this many iterations in total (tests: a run cut short).
+    """
+    rl, algo, e_n, r_n = setup.rl, setup.algo, setup.rl.num_envs, setup.env.num_robots
+    out, ckpt_dir = Path(out_dir), Path(out_dir) / "checkpoints"
+    out.mkdir(parents=True, exist_ok=True)
+    torch.manual_seed(rl.seed)
+    actor, critic = Actor(setup.net), Critic(setup.net, ("reward", "cost"))
+    opts = (
+        torch.optim.Adam(actor.parameters(), lr=algo.lr, eps=algo.adam_eps),
+        torch.optim.Adam(critic.parameters(), lr=algo.lr, eps=algo.adam_eps),
+    )
+    norms = (ValueNormalizer(), ValueNormalizer())
+    lagrangian = make_lagrangian(algo.lagrange)
+    key = config_key if config_key is not None else {}
+    start, resumed = 0, load_training_state(ckpt_dir, key)
+    if resumed is not None:
+        start, state = resumed
+        actor.load_state_dict(state["actor"])
+        critic.load_state_dict(state["critic"])
+        opts[0].load_state_dict(state["actor_optim"])
+        opts[1].load_state_dict(state["critic_optim"])
+        norms[0].load_state_dict(state["value_norm"])
+        norms[1].load_state_dict(state["cost_value_norm"])
+        lagrangian.load_state_dict(state["lagrangian"])
+        torch.set_rng_state(state["torch_rng"])
+        print(f"resuming from iteration {start} ({ckpt_dir})")
+    log = ProgressLog(out, resume_after=start if resumed is not None else None)
+    iterations = rl.iterations if stop_after is None else min(stop_after, rl.iterations)
+    tracker = EpisodeTracker(e_n, r_n)
+    venv = VectorEnv(setup.env, e_n, seed=rl.seed, workers=rl.workers)
+    t_start, agent_steps_done = time.perf_counter(), 0
+    bar = _progress_bar(rl, start, iterations)
+    try:
+        for it in range(start, iterations):
+            t_iter = time.perf_counter()
+            if it == start or it % rl.checkpoint_every == 0:  # a segment starts: fresh envs
+                batch = venv.reset(seed=segment_seed(rl.seed, it))
+                observer = PolicyObservations.create(
+                    setup.observation, setup.window, setup.env, predictor, e_n,
+                    seed=segment_seed(rl.seed, it),
+                )  # fmt: skip
+                observer.push(batch)
+                obs = observer.build()
+                h_actor = torch.zeros(e_n * r_n, setup.net.gru_hidden)
+                h_critic = torch.zeros(e_n * r_n, setup.net.gru_hidden)
+                tracker.reset_running()
+            lr = algo.lr * (1.0 - it / rl.iterations) if algo.lr_decay else algo.lr
+            for opt in opts:
+                for group in opt.param_groups:
+                    group["lr"] = lr
+            x = flat(obs)
+            buffer = RolloutBuffer(
+                rl.rollout, e_n * r_n, {k: tuple(v.shape[1:]) for k, v in x.items()},
+                setup.net.gru_hidden, setup.net.gru_hidden,
+            )  # fmt: skip
+            acted_steps = 0
+            for t in range(rl.rollout):
+                x = flat(obs)
+                valid = torch.as_tensor(batch.active.reshape(-1))
+                starts = torch.as_tensor(batch.episode_start.reshape(-1))
+                with torch.no_grad():
+                    action, log_prob, next_h_actor = actor.act(x, h_actor, starts)
+                    values, next_h_critic = critic.values(x, h_critic, starts)
+                buffer.add_observation(
+                    t, x, actions=action, log_probs=log_prob, values=values["reward"],
+                    cost_values=values["cost"], valid=valid, starts=starts,
+                    actor_hidden=h_actor, critic_hidden=h_critic,
+                )  # fmt: skip
+                h_actor, h_critic = next_h_actor, next_h_critic
+                acted = batch.active
+                batch = venv.step(action.reshape(e_n, r_n, -1).numpy())
+                observer.push(batch)
+                obs = observer.build()
+                costs = step_costs(obs, batch.observed, setup.cost, setup.window.resolution)
+                acted_flat = acted.reshape(-1)
+                buffer.add_outcome(
+                    t,
+                    np.where(acted_flat, batch.rewards.reshape(-1), 0.0),
+                    np.where(acted_flat, costs, 0.0),
+                    acted_flat & batch.terminated.reshape(-1),
+                    acted_flat & batch.truncated.reshape(-1),
+                )
+                tracker.record(
+                    batch.rewards, acted, batch.terminated, batch.truncated, batch.events
+                )
+                acted_steps += int(acted.sum())
+            with torch.no_grad():
+                last, _ = critic.values(
+                    flat(obs), h_critic, torch.as_tensor(batch.episode_start.reshape(-1))
+                )
+            compute_targets(buffer, last["reward"], last["cost"], norms, algo)
+            mean_cost = float(masked_mean(buffer.costs, buffer.valid.float()))
+            lam = lagrangian.value if algo.constrained else 0.0
+            stats = ppo_update(actor, critic, opts, buffer, algo, lam, it)
+            if algo.constrained:
+                lagrangian.update(mean_cost)
+            agent_steps_done += acted_steps
+            elapsed = time.perf_counter() - t_iter
+            row = {
+                "iteration": it + 1,
+                "env_steps": (it + 1) * e_n * rl.rollout,
+                "agent_steps": acted_steps,
+                **tracker.summary(),
+                "cost": mean_cost if predictor is not None else math.nan,
+                "lambda": lagrangian.value if algo.constrained else math.nan,
+                "cost_limit": algo.lagrange.cost_limit if algo.constrained else math.nan,
+                "lr": lr,
+                **stats,
+                "agent_steps_per_s": acted_steps / elapsed,
+                "wall_s": time.perf_counter() - t_start,
+            }
+            log.append(row)
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(SR=_fmt(row["sr"]), cost=_fmt(row["cost"]), lam=_fmt(lam))
+            done = it + 1 == iterations
+            timed_out = rl.max_time_s is not None and time.perf_counter() - t_start > rl.max_time_s
+            if (it + 1) % rl.checkpoint_every == 0 or done or timed_out:
+                state = training_state(actor, critic, opts, norms, lagrangian, it + 1)
+                save_training_state(ckpt_dir, it + 1, state, key)
+            if timed_out and not done:
+                print(f"warning: rl.max_time_s={rl.max_time_s} fired after iteration {it + 1}")
+                break
+    finally:
+        venv.close()
+        if bar is not None:
+            bar.close()
+    save_policy(out / "policy.pt", actor, trained_as or {})
+    rows = log.rows()
+    plot_learning_curves(rows, out / "learning_curves.png", _title(setup))
+    return {"iterations": len(rows), "rows": rows, "agent_steps_s_total": agent_steps_done}
+
+
+def _fmt(value) -> str:
+    return "-" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.2f}"
+
+
+def _title(setup: PolicySetup) -> str:
+    fusion = "" if setup.fusion == "none" else f", {setup.fusion} fusion"
+    return f"{setup.algo.name}: {setup.observation.obs}{fusion} (seed {setup.rl.seed})"
+
+
+def _progress_bar(rl: RLConfig, start: int, total: int):
+    if not rl.progress:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=start, unit="it", desc="policy", dynamic_ncols=True)

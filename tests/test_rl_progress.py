@@ -1,0 +1,43 @@
+"""Episode outcomes and the per-iteration log."""
+
+import numpy as np
+
+from coopuq.rl.progress import COLUMNS, EpisodeTracker, ProgressLog
+from coopuq.sim.events import EVENTS
+
+
+def code(name):
+    return EVENTS.index(name)
+
+
+def test_sr_and_cr_count_the_robots_whose_episode_ended():
+    tracker = EpisodeTracker(1, 3)
+    acted = np.ones((1, 3), bool)
+    none = np.zeros((1, 3), bool)
+    events = np.full((1, 3), -1)
+    tracker.record(np.array([[1.0, 2.0, 3.0]]), acted, none, none, events)
+    terminated = np.array([[True, True, False]])
+    events = np.array([[code("goal"), code("collision_human"), -1]])
+    tracker.record(np.array([[10.0, -20.0, 1.0]]), acted, terminated, none, events)
+    truncated = np.array([[False, False, True]])
+    events = np.array([[-1, -1, code("timeout")]])
+    # robots 0 and 1 left the world: they no longer act, and their rewards do not count
+    tracker.record(np.array([[5.0, 5.0, 1.0]]), np.array([[False, False, True]]), none, truncated, events)
+    s = tracker.summary()
+    assert s["episodes"] == 3
+    assert s["sr"] == 1 / 3 and s["cr"] == 1 / 3
+    assert s["return"] == (11.0 + -18.0 + 5.0) / 3
+    assert tracker.summary()["episodes"] == 0
+
+
+def test_resume_drops_the_rows_after_the_checkpoint(tmp_path):
+    log = ProgressLog(tmp_path)
+    for i in range(1, 5):
+        log.append({"iteration": i, "sr": 0.5})
+    ProgressLog(tmp_path, resume_after=2)
+    rows = ProgressLog.__new__(ProgressLog)
+    rows.path = tmp_path / "progress.csv"
+    assert [r["iteration"] for r in rows.rows()] == ["1", "2"]
+    assert list(rows.rows()[0]) == list(COLUMNS)
+    ProgressLog(tmp_path)  # a fresh run starts an empty log
+    assert rows.rows() == []
