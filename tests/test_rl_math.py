@@ -252,6 +252,15 @@ def test_pid_lambda_first_step_by_hand():
     assert PIDLagrangian(cfg).update(1.02) == pytest.approx(0.01651, abs=1e-12)
 
 
+def test_pid_integral_does_not_wind_up_below_zero():
+    # I only: a long stretch under the limit must not bank credit (I = max(0, I + ki·e)), so
+    # the first iteration over the limit raises λ at once: 0.01·(0.5 − 0.25) = 0.0025.
+    cfg = LagrangeConfig(method="pid", cost_limit=0.25, init=0.0, kp=0.0, kd=0.0)
+    lagrange = PIDLagrangian(cfg)
+    assert [lagrange.update(0.0) for _ in range(100)][-1] == 0.0
+    assert lagrange.update(0.5) == pytest.approx(0.0025, abs=1e-15)
+
+
 @pytest.mark.parametrize("method", ["adam", "pid"])
 def test_lagrangian_state_round_trips_through_a_weights_only_checkpoint(method):
     cfg = LagrangeConfig(method=method, d_delay=3)
