@@ -39,6 +39,7 @@ from coopuq.rl.losses import (
     clip_fraction,
     clipped_surrogate,
     lagrangian_advantage,
+    masked_mean,
     value_loss,
 )
 from coopuq.rl.normalizer import ValueNormalizer
@@ -70,10 +71,6 @@ class PolicySetup:
     aggregate: str  # its forecast fusion: none, max or uncertainty
 
 
-def masked_mean(x: Tensor, valid: Tensor) -> Tensor:
-    return (x * valid).sum() / valid.sum().clamp(min=1)
-
-
 def flat(obs: dict, keys=NET_INPUTS) -> dict[str, Tensor]:
     """(E, R, ...) arrays → (E·R, ...) float tensors."""
     return {k: torch.as_tensor(np.asarray(obs[k]), dtype=torch.float32).flatten(0, 1) for k in keys}
@@ -83,9 +80,9 @@ def step_costs(obs: dict, observed: np.ndarray, cfg: CostConfig, resolution: flo
     """Eq. 12 for every robot that is observed after the step, 0 for the others: (E·R,)."""
     if "pred" not in obs:
         return np.zeros(observed.size)
-    pred = torch.as_tensor(np.asarray(obs["pred"])).flatten(0, 1)
-    unc = torch.as_tensor(np.asarray(obs["unc"])).flatten(0, 1)
-    return np.where(observed.reshape(-1), prediction_cost(pred, unc, cfg, resolution).numpy(), 0.0)
+    pred, unc = (np.asarray(obs[k], np.float32) for k in ("pred", "unc"))
+    cost = prediction_cost(pred.reshape(-1, *pred.shape[2:]), unc.reshape(-1, *unc.shape[2:]), cfg, resolution)
+    return np.where(observed.reshape(-1), cost, 0.0)
 
 
 def check_finite(iteration: int, **losses: Tensor) -> None:
@@ -151,42 +148,46 @@ def ppo_update(actor, critic, opts, buffer, algo: AlgoConfig, lam: float, iterat
                 stats["value_loss"].append(v_loss.item())
                 stats["cost_value_loss"].append(c_loss.item())
                 stats["entropy"].append(entropy_mean.item())
-                stats["kl"].append(approx_kl(log_probs, mb.log_probs, valid).item())
+                stats["kl"].append(approx_kl(log_probs, mb.log_probs, valid))
                 stats["clip_fraction"].append(
-                    clip_fraction(log_probs, mb.log_probs, algo.clip, valid).item()
+                    clip_fraction(log_probs, mb.log_probs, algo.clip, valid)
                 )
     return {k: float(np.mean(v)) for k, v in stats.items()}
 
 
 def compute_targets(buffer, last_values, last_cost_values, norms, algo: AlgoConfig) -> None:
-    """GAE and returns for reward and cost; normalised targets stored in the buffer."""
-    for which, raw, last, norm in (
+    """GAE and returns for reward and cost; normalised value targets stored in the buffer.
+
+    The cost advantage is only centred, as OmniSafe does: its scale against the reward
+    advantage is λ's to set."""
+    valid = buffer.valid.numpy()
+    for prefix, raw, last, norm in (
         ("", buffer.values, last_values, norms[0]),
         ("cost_", buffer.cost_values, last_cost_values, norms[1]),
     ):
-        rewards = buffer.costs if which else buffer.rewards
-        values = norm.denormalize(raw) if algo.value_norm else raw
-        last = norm.denormalize(last) if algo.value_norm else last
+        signal = (buffer.costs if prefix else buffer.rewards).numpy()
+        values = (norm.denormalize(raw) if algo.value_norm else raw).numpy()
+        last = (norm.denormalize(last) if algo.value_norm else last).numpy()
+        next_values = np.concatenate([values[1:], last.reshape(1, -1)])
         adv, ret = gae(
-            rewards,
+            signal,
             values,
-            buffer.next_values(values, last),
-            buffer.terminated,
-            buffer.truncated,
-            buffer.valid,
+            next_values,
+            buffer.terminated.numpy(),
+            buffer.truncated.numpy(),
+            valid,
             algo.gamma,
             algo.gae_lambda,
         )
         if algo.value_norm:
-            norm.update(ret, buffer.valid)
+            norm.update(ret, valid)
             ret = norm.normalize(ret)
-        if algo.advantage_norm:
-            # the cost advantage is only centred (as OmniSafe): its scale is λ's business
-            adv = normalize_advantages(adv, buffer.valid) if not which else adv - masked_mean(
-                adv, buffer.valid.float()
-            ) * buffer.valid
-        setattr(buffer, f"{which}advantages", adv.float())
-        setattr(buffer, f"{which}returns", ret.float())
+        if algo.advantage_norm and not prefix:
+            adv = normalize_advantages(adv, valid)
+        elif algo.advantage_norm:
+            adv = np.where(valid, adv - adv[valid].mean(), 0.0) if valid.any() else adv
+        setattr(buffer, f"{prefix}advantages", torch.as_tensor(adv, dtype=torch.float32))
+        setattr(buffer, f"{prefix}returns", torch.as_tensor(ret, dtype=torch.float32))
 
 
 def train_policy(
