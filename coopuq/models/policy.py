@@ -1,0 +1,306 @@
+"""The recurrent policy and critics of §IV-C, shared by all robots (torch only).
+
+Per robot and step the network sees the observation dict of the RL side (`OBS_KEYS`):
+`maps` (B, T, C, S, S) map frames, `ego` (B, 4) goal and own velocity in the robot frame,
+`neighbors` (B, K, 8) and `neighbor_mask` (B, K). The trunk:
+
+    maps ─ strided convs (per frame) ─ ConvLSTM over T ─ last h, flattened ─ linear ─┐
+    ego ─ MLP ──────────────────────────────────────────────────────────────────────┼─ fusion
+    neighbours ─ GAT, the ego embedding attending over them (graph_attention.py) ───┘   MLP
+                                                                    ─ GRU ─ LayerNorm ─ features
+
+and the actor puts a Gaussian head on the features (a state-independent, learned log std; the
+authors fixed σ = 1, so `init_log_std = 0` starts where they stay). Ego state: goal and own
+velocity only: the paper also lists the world position, which does not transfer between
+arenas. The critics are decentralised, as the authors' are: each has its own trunk over the
+robot's own observation (not MAPPO's centralised team state), with one linear value head per
+name (`reward`, and `cost` for MAPPO-Lagrangian). The authors' network, for comparison: a
+1-channel ConvLSTM at 64 × 64 averaged over time, MLPs for ego and others, no GAT and no
+fusion MLP, a 64-wide GRU (authors_code_facts.md).
+
+Initialisation as MAPPO's: orthogonal weights, zero biases; gain √2 for the hidden layers,
+1 for the recurrent ones (GRU, ConvLSTM), 0.01 for the action mean, 1 for the value heads.
+
+Cost, at T = 6, C = 2 (measured by benchmarks/bench_policy_net.py, torch 2.13 CPU, two threads;
+FLOPs per agent-step of the actor forward by FlopCounterMode; ms for one actor forward of
+B = 24 and one actor forward + backward of a chunk batch L = 20 × N = 24):
+
+    preset  actor params  MFLOP/agent-step  forward B=24  fwd+bwd 20×24
+    smoke        TBD            TBD             TBD           TBD
+    demo         TBD            TBD             TBD           TBD
+    paper        TBD            TBD             TBD           TBD
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor, nn
+
+from coopuq import checks
+from coopuq.models.convlstm import ConvLSTMCell
+from coopuq.models.recurrent_trunk import OBS_KEYS, RecurrentTrunk
+
+__all__ = [
+    "OBS_KEYS",
+    "VALUE_HEADS",
+    "Actor",
+    "Critic",
+    "PolicyNetConfig",
+    "RecurrentTrunk",
+    "gaussian_entropy",
+    "gaussian_log_prob",
+    "init_mappo_",
+    "parameter_count",
+]
+
+VALUE_HEADS = ("reward", "cost")
+OPTION = "policy.net"  # how the options are named in messages (the job's config group)
+RELU_GAIN = math.sqrt(2.0)
+ACTION_GAIN = 0.01
+HALF_LOG_TWO_PI = 0.5 * math.log(2.0 * math.pi)
+
+
+@dataclass(frozen=True)
+class PolicyNetConfig:
+    """Widths of the policy network (defaults: the `paper` preset). Every strided convolution
+    halves the grid, so the ConvLSTM runs at map_size / 2^len(conv_channels)."""
+
+    map_frames: int = 6  # T: 1 + h (prediction, uncertainty) or τ (perception)
+    map_channels: int = 2  # C: occupancy and uncertainty, or 1
+    map_size: int = 64  # S
+    conv_channels: tuple[int, ...] = (16, 32)  # stride-2 convolutions before the ConvLSTM
+    conv_kernel: int = 3
+    lstm_hidden: int = 16  # ConvLSTM channels
+    map_features: int = 128  # linear after flattening the ConvLSTM's last hidden state
+    ego_dim: int = 4
+    ego_hidden: int = 64
+    neighbor_dim: int = 8
+    gat_hidden: int = 64
+    gat_heads: int = 4
+    fusion_hidden: int = 128
+    gru_hidden: int = 64
+    action_dim: int = 2
+    init_log_std: float = 0.0
+    channels_last: bool = True  # map convolutions in channels_last when taking gradients
+
+    def __post_init__(self):
+        checks.tuples_from_lists(self)
+        for name in (
+            "map_frames",
+            "map_channels",
+            "lstm_hidden",
+            "map_features",
+            "ego_dim",
+            "ego_hidden",
+            "neighbor_dim",
+            "gat_hidden",
+            "gat_heads",
+            "fusion_hidden",
+            "gru_hidden",
+            "action_dim",
+        ):
+            checks.integer(f"{OPTION}.{name}", getattr(self, name), minimum=1)
+        checks.integer(f"{OPTION}.conv_kernel", self.conv_kernel, minimum=2)
+        channels = self.conv_channels
+        if (
+            not isinstance(channels, tuple)
+            or not channels
+            or not all(map(checks.is_count, channels))
+            or min(channels) < 1
+        ):
+            raise ValueError(
+                f"{OPTION}.conv_channels must be a non-empty list of positive integers, "
+                f"got {checks.describe(channels)}"
+            )
+        checks.integer(f"{OPTION}.map_size", self.map_size, minimum=1)
+        if self.map_size % (2 ** len(channels)):
+            raise ValueError(
+                f"{OPTION}.map_size must be a multiple of 2^{len(channels)} (one halving per "
+                f"entry of conv_channels), got {self.map_size}"
+            )
+        if self.gat_hidden % self.gat_heads:
+            raise ValueError(
+                f"{OPTION}.gat_hidden must be a multiple of gat_heads ({self.gat_heads}), "
+                f"got {self.gat_hidden}"
+            )
+        checks.flag(f"{OPTION}.channels_last", self.channels_last)
+        log_std = checks.real_number(self.init_log_std)
+        if log_std is None or not math.isfinite(log_std):
+            raise ValueError(
+                f"{OPTION}.init_log_std must be a finite number, "
+                f"got {checks.describe(self.init_log_std)}"
+            )
+
+    @property
+    def lstm_size(self) -> int:
+        """The grid the ConvLSTM runs at."""
+        return self.map_size // 2 ** len(self.conv_channels)
+
+    @classmethod
+    def paper(cls, **overrides) -> PolicyNetConfig:
+        """The authors' 64-wide GRU and MLPs; a 16-channel ConvLSTM at 16 × 16 (4,096 values
+        flattened, as many as their 1-channel 64 × 64 one)."""
+        return cls(**overrides)
+
+    @classmethod
+    def demo(cls, **overrides) -> PolicyNetConfig:
+        """Small enough to train on two CPU cores (≤ ~5 MFLOP per agent-step)."""
+        base = {
+            "conv_channels": (4, 8, 8),
+            "conv_kernel": 2,
+            "lstm_hidden": 8,
+            "map_features": 64,
+            "ego_hidden": 32,
+            "gat_hidden": 32,
+            "gat_heads": 2,
+            "fusion_hidden": 64,
+            "gru_hidden": 64,
+        }
+        return cls(**{**base, **overrides})
+
+    @classmethod
+    def smoke(cls, **overrides) -> PolicyNetConfig:
+        """Test widths."""
+        base = {
+            "conv_channels": (4, 4, 4),
+            "conv_kernel": 2,
+            "lstm_hidden": 4,
+            "map_features": 16,
+            "ego_hidden": 16,
+            "gat_hidden": 8,
+            "gat_heads": 2,
+            "fusion_hidden": 16,
+            "gru_hidden": 16,
+        }
+        return cls(**{**base, **overrides})
+
+
+def init_mappo_(module: nn.Module) -> None:
+    """MAPPO's initialisation in place: orthogonal weights with gain √2 for every linear and
+    convolution, gain 1 for the recurrent ones (GRU, ConvLSTM), zero biases. Heads are
+    re-initialised by their owners (0.01 for the action mean, 1 for a value head)."""
+    for m in module.modules():
+        if isinstance(m, (nn.Linear, nn.Conv2d)):
+            nn.init.orthogonal_(m.weight, gain=RELU_GAIN)
+            if m.bias is not None:
+                nn.init.zeros_(m.bias)
+        elif isinstance(m, nn.GRUCell):
+            for name, p in m.named_parameters():
+                (nn.init.orthogonal_ if "weight" in name else nn.init.zeros_)(p)
+    for m in module.modules():
+        if isinstance(m, ConvLSTMCell):
+            nn.init.orthogonal_(m.conv.weight, gain=1.0)
+
+
+def init_head_(layer: nn.Linear, gain: float) -> None:
+    nn.init.orthogonal_(layer.weight, gain=gain)
+    nn.init.zeros_(layer.bias)
+
+
+def gaussian_log_prob(x: Tensor, mean: Tensor, log_std: Tensor) -> Tensor:
+    """log N(x; mean, diag σ²) summed over the last (action) dim.
+
+    x, mean: (..., A); log_std: (A,) or broadcastable → (...).
+    Σ_a −½((x_a − μ_a)/σ_a)² − log σ_a − ½ log 2π.
+    """
+    z = (x - mean) * torch.exp(-log_std)
+    return (-0.5 * z.square() - log_std - HALF_LOG_TWO_PI).sum(-1)
+
+
+def gaussian_entropy(log_std: Tensor, batch_shape: tuple[int, ...]) -> Tensor:
+    """Entropy of a diagonal Gaussian, Σ_a ½ + ½ log 2π + log σ_a, broadcast to batch_shape
+    (the same everywhere: σ does not depend on the state)."""
+    return (0.5 + HALF_LOG_TWO_PI + log_std).sum(-1).expand(batch_shape)
+
+
+class Actor(nn.Module):
+    """The shared policy: trunk + Gaussian head over the 2-D desired velocity (m/s, robot
+    frame; the env clips the speed)."""
+
+    def __init__(self, cfg: PolicyNetConfig):
+        super().__init__()
+        self.cfg = cfg
+        self.trunk = RecurrentTrunk(cfg)
+        self.mean = nn.Linear(cfg.gru_hidden, cfg.action_dim)
+        self.log_std = nn.Parameter(torch.full((cfg.action_dim,), float(cfg.init_log_std)))
+        init_mappo_(self.trunk)
+        init_head_(self.mean, ACTION_GAIN)
+
+    def initial_hidden(self, batch: int, device=None) -> Tensor:
+        return self.trunk.initial_hidden(batch, device)
+
+    def act(
+        self,
+        obs: dict,
+        hidden: Tensor,
+        start: Tensor,
+        deterministic: bool = False,
+        generator: torch.Generator | None = None,
+    ) -> tuple[Tensor, Tensor, Tensor]:
+        """One step for B robots → (action (B, A), log_prob (B,), hidden (B, H)); the mean
+        action when deterministic, else a draw from `generator` (torch's default if None)."""
+        features, hidden = self.trunk(obs, hidden, start)
+        mean = self.mean(features)
+        if deterministic:
+            action = mean
+        else:
+            noise = torch.randn(
+                mean.shape, generator=generator, device=mean.device, dtype=mean.dtype
+            )
+            action = mean + torch.exp(self.log_std) * noise
+        return action, gaussian_log_prob(action, mean, self.log_std), hidden
+
+    def evaluate(
+        self, obs_seq: dict, hidden0: Tensor, starts: Tensor, actions: Tensor
+    ) -> tuple[Tensor, Tensor]:
+        """Chunks of L steps for N robots → (log_prob (L, N), entropy (L, N)) of `actions`
+        (L, N, A), from the stored hidden state hidden0 (N, H)."""
+        features, _ = self.trunk.forward_sequence(obs_seq, hidden0, starts)
+        mean = self.mean(features)
+        log_prob = gaussian_log_prob(actions, mean, self.log_std)
+        return log_prob, gaussian_entropy(self.log_std, log_prob.shape)
+
+
+class Critic(nn.Module):
+    """A decentralised critic: its own trunk over the robot's own observation, one linear
+    value head per name (`reward`, `cost`)."""
+
+    def __init__(self, cfg: PolicyNetConfig, heads: tuple[str, ...] = ("reward",)):
+        super().__init__()
+        heads = tuple(heads)
+        if not heads or len(set(heads)) != len(heads) or not set(heads) <= set(VALUE_HEADS):
+            raise ValueError(
+                f"critic heads must be distinct names among {', '.join(VALUE_HEADS)}, got {heads!r}"
+            )
+        self.cfg, self.head_names = cfg, heads
+        self.trunk = RecurrentTrunk(cfg)
+        self.heads = nn.ModuleDict({name: nn.Linear(cfg.gru_hidden, 1) for name in heads})
+        init_mappo_(self.trunk)
+        for head in self.heads.values():
+            init_head_(head, 1.0)
+
+    def initial_hidden(self, batch: int, device=None) -> Tensor:
+        return self.trunk.initial_hidden(batch, device)
+
+    def _heads(self, features: Tensor) -> dict[str, Tensor]:
+        return {name: self.heads[name](features).squeeze(-1) for name in self.head_names}
+
+    def values(self, obs: dict, hidden: Tensor, start: Tensor) -> tuple[dict, Tensor]:
+        """One step → ({name: value (B,)}, hidden (B, H))."""
+        features, hidden = self.trunk(obs, hidden, start)
+        return self._heads(features), hidden
+
+    def values_sequence(
+        self, obs_seq: dict, hidden0: Tensor, starts: Tensor
+    ) -> tuple[dict, Tensor]:
+        """Chunks → ({name: value (L, N)}, last hidden (N, H))."""
+        features, hidden = self.trunk.forward_sequence(obs_seq, hidden0, starts)
+        return self._heads(features), hidden
+
+
+def parameter_count(module: nn.Module) -> int:
+    """Number of parameters (all of them; every one is trained)."""
+    return sum(p.numel() for p in module.parameters())
