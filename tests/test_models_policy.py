@@ -6,11 +6,10 @@ ConvLSTMCell, shapes per preset, config errors and a weights-only round trip."""
 from __future__ import annotations
 
 import io
-import math
 
+import numpy as np
 import pytest
 import torch
-from torch.nn import functional as F
 
 from coopuq.models import (
     Actor,
@@ -27,6 +26,16 @@ from coopuq.models.graph_attention import NEGATIVE_SLOPE
 # Small grids keep the suite fast: three halvings of 16 leave the ConvLSTM a 2 × 2 grid.
 SMALL = PolicyNetConfig.smoke(map_size=16, map_frames=3)
 K = 3
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    """These nets are tiny: one thread is faster than two, and far faster than two threads on
+    cores that other processes share (OpenMP barriers then wait on descheduled threads)."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
 
 
 def observation(cfg: PolicyNetConfig, *lead: int, seed: int = 0, present=None) -> dict:
@@ -49,34 +58,25 @@ def seeded(cls, *args, seed=0):
 # --- graph attention -------------------------------------------------------------------------
 
 
-def attention_by_hand(layer: NeighbourAttention, ego, neighbors, mask):
-    """GATv2 from the layer's weights, one robot, head and neighbour at a time."""
-    with torch.no_grad():
-        return _attention_by_hand(layer, ego, neighbors, mask)
-
-
-def _attention_by_hand(layer, ego, neighbors, mask):
+def attention_by_hand(layer: NeighbourAttention, ego, neighbors, mask) -> np.ndarray:
+    """GATv2 in float64 numpy from the layer's weights, one robot and head at a time."""
+    w = {k: v.detach().double().numpy() for k, v in layer.state_dict().items()}
     heads, d = layer.heads, layer.head_dim
-    out = torch.zeros(ego.shape[0], heads * d, dtype=torch.float64)
-    lin = {n: (m.weight.double(), m.bias) for n, m in layer.named_children()}
+    ego, neighbors, mask = (t.double().numpy() for t in (ego, neighbors, mask))
+    out = np.zeros((ego.shape[0], heads * d))
     for b in range(ego.shape[0]):
-        query = lin["target"][0] @ ego[b].double()
-        messages, scores = {}, {}
-        for j in range(neighbors.shape[1]):
-            if mask[b, j] == 0:
-                continue
-            emb = torch.relu(lin["embed"][0] @ neighbors[b, j].double() + lin["embed"][1])
-            messages[j] = lin["source"][0] @ emb + lin["source"][1].double()
+        present = np.flatnonzero(mask[b])
+        if not len(present):
+            continue
+        query = w["target.weight"] @ ego[b]
+        emb = np.maximum(neighbors[b, present] @ w["embed.weight"].T + w["embed.bias"], 0)
+        messages = emb @ w["source.weight"].T + w["source.bias"]  # (present, hidden)
         for h in range(heads):
             part = slice(h * d, (h + 1) * d)
-            for j, m in messages.items():
-                act = F.leaky_relu(query[part] + m[part], NEGATIVE_SLOPE)
-                scores[j] = float(layer.attention[h].double() @ act)
-            if messages:
-                top = max(scores.values())
-                total = sum(math.exp(v - top) for v in scores.values())
-                for j, m in messages.items():
-                    out[b, part] += math.exp(scores[j] - top) / total * m[part]
+            pre = query[part] + messages[:, part]
+            scores = np.where(pre > 0, pre, NEGATIVE_SLOPE * pre) @ w["attention"][h]
+            alpha = np.exp(scores - scores.max())
+            out[b, part] = (alpha / alpha.sum()) @ messages[:, part]
     return out
 
 
@@ -85,12 +85,10 @@ def test_attention_matches_the_gatv2_formula_by_hand():
     g = torch.Generator().manual_seed(1)
     ego, nb = torch.randn(6, 5, generator=g), torch.randn(6, 4, 8, generator=g)
     mask = torch.tensor([[1, 1, 1, 1], [1, 0, 1, 0], [0, 0, 0, 1], [0, 0, 0, 0], [1, 1, 0, 0]])
-    mask = torch.cat([mask, torch.ones(1, 4, dtype=mask.dtype)]).float()
+    mask = torch.cat([mask, torch.ones(1, 4, dtype=mask.dtype)]).float()  # 6 robots
     with torch.no_grad():
         got = layer(ego, nb, mask)
-    torch.testing.assert_close(
-        got.double(), attention_by_hand(layer, ego, nb, mask), atol=1e-5, rtol=1e-5
-    )
+    np.testing.assert_allclose(got.numpy(), attention_by_hand(layer, ego, nb, mask), atol=1e-5)
 
 
 def test_attention_is_invariant_to_neighbour_order():
@@ -281,7 +279,7 @@ def test_critic_heads_and_sequences():
 
 @pytest.mark.parametrize("preset", ["smoke", "demo", "paper"])
 def test_shapes_for_each_preset(preset):
-    cfg = getattr(PolicyNetConfig, preset)()
+    cfg = getattr(PolicyNetConfig, preset)(map_frames=2)  # the preset's widths, fewer frames
     actor, critic = seeded(Actor, cfg), seeded(Critic, cfg, ("reward", "cost"))
     H = cfg.gru_hidden
     obs, start = observation(cfg, 2), torch.tensor([True, False])
