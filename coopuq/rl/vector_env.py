@@ -1,0 +1,241 @@
+"""E `CoopNavEnv`s stepped in lockstep, in this process or in worker processes: `VectorEnv`.
+
+    with VectorEnv(load_scenario("train"), num_envs=8, seed=0, workers=2) as envs:
+        batch = envs.reset()                       # StepBatch, arrays (E, R, ...)
+        batch = envs.step(actions)                 # actions (E, R, 2), robot frame, m/s
+
+Env e is `CoopNavEnv(config, seed=env_seed(seed, e))`, a seed drawn from
+`np.random.SeedSequence([seed, e])`, and each env resets from its own generator, so the
+transitions depend on (config, seed, E) alone, not on the number of workers. With workers=W
+each of W processes (the spawn context) owns a contiguous block of envs and talks over a Pipe;
+the arrays of a `StepBatch` (coopuq.rl.step_batch) are what travels.
+
+Next-step auto-reset: an env whose robots are all done (`env_done` True in the batch returned)
+is reset by the next `step()` instead of stepped, its actions ignored; that batch has
+`episode_start` True for its robots. Actions of robots that are not active are ignored too.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import signal
+import traceback
+
+import numpy as np
+
+from coopuq.checks import describe, is_count
+from coopuq.rl.step_batch import BlockRecorder, StepBatch
+from coopuq.sim.env import CoopNavEnv
+from coopuq.sim.lidar import beam_angles
+from coopuq.sim.scenarios import EnvConfig
+
+__all__ = ["EnvBlock", "VectorEnv", "env_seed"]
+
+_JOIN_TIMEOUT_S = 5.0
+
+
+def env_seed(seed: int, env_index: int) -> int:
+    """The seed of env `env_index` of a VectorEnv seeded `seed`: 32 bits of
+    `np.random.SeedSequence([seed, env_index])`."""
+    return int(np.random.SeedSequence([seed, env_index]).generate_state(1)[0])
+
+
+class EnvBlock:
+    """Envs first … first + count − 1 of a VectorEnv, stepped one after the other (what one
+    worker, or the VectorEnv itself with workers=0, owns)."""
+
+    def __init__(self, config: EnvConfig, seed: int, first: int, count: int):
+        self.config = config
+        seeds = [env_seed(seed, e) for e in range(first, first + count)]
+        self.envs = [CoopNavEnv(config, seed=s) for s in seeds]
+        self.recorder = BlockRecorder(count, config.num_robots, config.num_beams)
+        self.needs_reset = np.ones(count, bool)
+
+    def _batch(self) -> StepBatch:
+        batch = self.recorder.batch(self.config.comm_radius, self.config.max_neighbors)
+        self.needs_reset = batch.env_done.copy()
+        return batch
+
+    def reset(self) -> StepBatch:
+        for j, env in enumerate(self.envs):
+            env.reset()
+            self.recorder.record_reset(j, env.world)
+        return self._batch()
+
+    def step(self, actions: np.ndarray) -> StepBatch:
+        """actions (count, R, 2); rows of robots that are not running are not read."""
+        for j, env in enumerate(self.envs):
+            if self.needs_reset[j]:
+                env.reset()
+                self.recorder.record_reset(j, env.world)
+                continue
+            names = env.possible_agents
+            acts = {a: actions[j, names.index(a)] for a in env.agents}
+            self.recorder.record_step(j, env, *env.step(acts)[1:])
+        return self._batch()
+
+
+def _serve(conn, config: EnvConfig, seed: int, first: int, count: int) -> None:
+    """A worker's loop: ("reset", None) / ("step", actions) → ("ok", StepBatch); ("close", None)
+    ends it. An exception is sent back as ("error", text) and ends it too."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    try:
+        block = EnvBlock(config, seed, first, count)
+        while True:
+            command, data = conn.recv()
+            if command == "close":
+                break
+            conn.send(("ok", block.reset() if command == "reset" else block.step(data)))
+    except EOFError:  # the parent went away
+        pass
+    except Exception as error:  # noqa: BLE001 - every failure goes back to the parent
+        try:
+            conn.send(("error", f"{type(error).__name__}: {error}\n{traceback.format_exc()}"))
+        except (BrokenPipeError, EOFError, OSError):
+            pass
+    finally:
+        conn.close()
+
+
+def _check_args(config, num_envs, seed, workers) -> None:
+    if not isinstance(config, EnvConfig):
+        raise ValueError(f"env_config must be an EnvConfig, got {type(config).__name__}")
+    if not (is_count(num_envs) and num_envs >= 1):
+        raise ValueError(f"num_envs must be an integer >= 1, got {describe(num_envs)}")
+    if not (is_count(seed) and seed >= 0):
+        raise ValueError(f"seed must be an integer >= 0, got {describe(seed)}")
+    if not (is_count(workers) and 0 <= workers <= num_envs):
+        raise ValueError(
+            f"workers must be an integer in [0, num_envs={num_envs}], got {describe(workers)}"
+        )
+
+
+class VectorEnv:
+    """E environments in lockstep (see module docstring). Close it (or use `with`)."""
+
+    def __init__(self, env_config: EnvConfig, num_envs: int, seed: int, workers: int = 0):
+        _check_args(env_config, num_envs, seed, workers)
+        self.config, self.seed, self.workers = env_config, int(seed), int(workers)
+        self.num_envs, self.num_robots = int(num_envs), env_config.num_robots
+        self.beam_angles = beam_angles(env_config.num_beams)
+        self._active: np.ndarray | None = None  # who may act on the last batch
+        self._local: EnvBlock | None = None
+        self._conns: list = []
+        self._procs: list = []
+        self._blocks = [
+            (int(b[0]), len(b)) for b in np.array_split(np.arange(num_envs), max(workers, 1))
+        ]
+        if workers == 0:
+            self._local = EnvBlock(env_config, self.seed, 0, self.num_envs)
+            return
+        ctx = mp.get_context("spawn")
+        try:
+            for first, count in self._blocks:
+                parent, child = ctx.Pipe()
+                proc = ctx.Process(
+                    target=_serve,
+                    args=(child, env_config, self.seed, first, count),
+                    name=f"coopuq-env-{first}-{first + count - 1}",
+                    daemon=True,
+                )
+                proc.start()
+                child.close()
+                self._conns.append(parent)
+                self._procs.append(proc)
+        except BaseException:
+            self.close()
+            raise
+
+    # -- the API -----------------------------------------------------------------------------
+    def reset(self) -> StepBatch:
+        """Reset every env (a new episode from each env's own generator)."""
+        return self._run("reset", None)
+
+    def step(self, actions) -> StepBatch:
+        """Step every env with actions (E, R, 2); envs done after the last call are reset."""
+        if self._active is None:
+            raise RuntimeError("call reset() before step()")
+        return self._run("step", self._check_actions(actions))
+
+    def close(self) -> None:
+        """Stop the workers (idempotent; also on errors and interrupts)."""
+        conns, procs = self._conns, self._procs
+        self._conns, self._procs = [], []
+        for conn in conns:
+            try:
+                conn.send(("close", None))
+            except (BrokenPipeError, EOFError, OSError):
+                pass
+        for proc in procs:
+            proc.join(_JOIN_TIMEOUT_S)
+            if proc.is_alive():
+                proc.terminate()
+                proc.join(_JOIN_TIMEOUT_S)
+        for conn in conns:
+            conn.close()
+        self._local = None
+        self._active = None
+
+    def __enter__(self) -> VectorEnv:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __del__(self):
+        if getattr(self, "_procs", None):
+            self.close()
+
+    # -- internals ------------------------------------------------------------------------------
+    def _check_actions(self, actions) -> np.ndarray:
+        shape = (self.num_envs, self.num_robots, 2)
+        raw = np.asarray(actions)
+        if raw.shape != shape:
+            raise ValueError(f"actions must have shape {shape} (E, R, vx vy), got {raw.shape}")
+        if raw.dtype.kind not in "iuf":
+            raise ValueError(f"actions must be real numbers, got dtype {raw.dtype}")
+        raw = raw.astype(np.float64)
+        bad = self._active & ~np.isfinite(raw).all(-1)
+        if bad.any():
+            e, r = (int(v) for v in np.argwhere(bad)[0])
+            raise ValueError(f"actions[{e}, {r}] (an active robot) is not finite: {raw[e, r]}")
+        return raw
+
+    def _run(self, command: str, actions: np.ndarray | None) -> StepBatch:
+        if self._local is None and not self._conns:
+            raise RuntimeError("the VectorEnv is closed")
+        try:
+            if self._local is not None:
+                batch = self._local.reset() if command == "reset" else self._local.step(actions)
+            else:
+                batch = StepBatch.concatenate(self._exchange(command, actions))
+        except BaseException:
+            self.close()
+            raise
+        self._active = batch.active
+        return batch
+
+    def _exchange(self, command: str, actions: np.ndarray | None) -> list[StepBatch]:
+        for conn, (first, count) in zip(self._conns, self._blocks, strict=True):
+            conn.send((command, None if actions is None else actions[first : first + count]))
+        parts = []
+        for w, (conn, proc) in enumerate(zip(self._conns, self._procs, strict=True)):
+            try:
+                status, payload = conn.recv()
+            except (EOFError, OSError):
+                proc.join(_JOIN_TIMEOUT_S)
+                raise RuntimeError(
+                    f"environment worker {w} exited unexpectedly (exit code {proc.exitcode})"
+                ) from None
+            if status == "error":
+                first, count = self._blocks[w]
+                head, _, trace = payload.partition("\n")
+                raise RuntimeError(
+                    f"environment worker {w} (envs {first}..{first + count - 1}) failed: {head}"
+                ) from _WorkerTraceback(trace)
+            parts.append(payload)
+        return parts
+
+
+class _WorkerTraceback(Exception):
+    """The traceback a worker sent, chained under the one-line error."""
