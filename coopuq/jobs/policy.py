@@ -30,7 +30,6 @@ from coopuq.models.cooperative import CooperativePredictor
 from coopuq.pipeline.artifacts import ArtifactStore
 from coopuq.pipeline.recipes import Recipe, artifact_config
 from coopuq.rl.config import PolicyConfig
-from coopuq.rl.observations import map_layout
 from coopuq.rl.train import PolicySetup, train_policy
 from coopuq.sim.scenarios import load_scenario
 
@@ -58,7 +57,7 @@ def setup_for(cfg: RunConfig) -> PolicySetup:
     window = window_config(cfg, fusion, aggregate, cfg.window.labels)
     window = dataclasses.replace(window, delay=policy.delay, max_delay=None)
     observation = policy.observation(aggregate)
-    frames, channels = map_layout(observation, window)
+    frames, channels = observation.map_shape(window.past, window.future)
     net = dataclasses.replace(cfg.net, map_frames=frames, map_channels=channels)
     cost = dataclasses.replace(cfg.cost, dt=env.dt)
     return PolicySetup(env, window, observation, net, cfg.algo, cost, cfg.rl, fusion, aggregate)

@@ -52,8 +52,8 @@ from coopuq.sim.scenarios import EnvConfig
 NET_INPUTS = ("maps", "ego", "neighbors", "neighbor_mask")
 
 
-class TrainingDiverged(RuntimeError):
-    """A loss became NaN or infinite."""
+class TrainingDiverged(ValueError):
+    """A loss became NaN or infinite (a ValueError, so the CLI reports it in one line)."""
 
 
 @dataclass(frozen=True)
@@ -72,8 +72,8 @@ class PolicySetup:
 
 
 def flat(obs: dict, keys=NET_INPUTS) -> dict[str, Tensor]:
-    """(E, R, ...) arrays → (E·R, ...) float tensors."""
-    return {k: torch.as_tensor(np.asarray(obs[k]), dtype=torch.float32).flatten(0, 1) for k in keys}
+    """(E, R, ...) tensors → (E·R, ...) float tensors."""
+    return {k: torch.as_tensor(obs[k], dtype=torch.float32).flatten(0, 1) for k in keys}
 
 
 def step_costs(obs: dict, observed: np.ndarray, cfg: CostConfig, resolution: float) -> np.ndarray:
@@ -89,7 +89,8 @@ def check_finite(iteration: int, **losses: Tensor) -> None:
     for name, value in losses.items():
         if not torch.isfinite(value):
             raise TrainingDiverged(
-                f"iteration {iteration}: the {name} is {value.item()}; training stopped "
+                f"iteration {iteration + 1}: the {name.replace('_', ' ')} is {value.item()}; "
+                "training stopped "
                 "(try a lower algo.lr or algo.max_grad_norm)"
             )
 
@@ -231,16 +232,19 @@ def train_policy(
     log = ProgressLog(out, resume_after=start if resumed is not None else None)
     iterations = rl.iterations if stop_after is None else min(stop_after, rl.iterations)
     tracker = EpisodeTracker(e_n, r_n)
-    venv = VectorEnv(setup.env, e_n, seed=rl.seed, workers=rl.workers)
+    venv = None
     t_start, agent_steps_done = time.perf_counter(), 0
     bar = _progress_bar(rl, start, iterations)
     try:
         for it in range(start, iterations):
             t_iter = time.perf_counter()
             if it == start or it % rl.checkpoint_every == 0:  # a segment starts: fresh envs
-                batch = venv.reset(seed=segment_seed(rl.seed, it))
-                observer = PolicyObservations.create(
-                    setup.observation, setup.window, setup.env, predictor, e_n,
+                if venv is not None:
+                    venv.close()
+                venv = VectorEnv(setup.env, e_n, seed=segment_seed(rl.seed, it), workers=rl.workers)
+                batch = venv.reset()
+                observer = PolicyObservations(
+                    setup.observation, setup.env, e_n, setup.fusion, predictor,
                     seed=segment_seed(rl.seed, it),
                 )  # fmt: skip
                 observer.push(batch)
@@ -326,7 +330,8 @@ def train_policy(
                 print(f"warning: rl.max_time_s={rl.max_time_s} fired after iteration {it + 1}")
                 break
     finally:
-        venv.close()
+        if venv is not None:
+            venv.close()
         if bar is not None:
             bar.close()
     save_policy(out / "policy.pt", actor, trained_as or {})
