@@ -1,7 +1,7 @@
 """Policy network cost and speed on this CPU (coopuq.models.policy).
 
     python benchmarks/bench_policy_net.py [--presets smoke demo paper] [--threads 2]
-        [--rounds 5] [--frames 6] [--channels 2] [--layouts]
+        [--rounds 5] [--frames 6] [--channels 2] [--layouts] [--big-heap]
     python benchmarks/bench_policy_net.py --presets demo demo:conv_kernel=3:lstm_hidden=4
 
 For each preset, at T = --frames map frames of --channels channels (default 6 × 2: the
@@ -16,6 +16,10 @@ uncertainty observation) and K = 2 neighbours (one of them masked):
   median and the minimum over --rounds rounds after one warm-up; within a round every preset
   (and, with --layouts, both memory layouts) is timed once in turn, so that load from other
   processes spreads over all of them.
+--big-heap first raises glibc's mmap and trim thresholds to 1 GiB (mallopt), so that the
+large activations of a chunk batch are recycled from the heap instead of being mapped,
+page-faulted and unmapped on every call: a process-wide setting that a training job can make
+once at start-up (measured here: about 40 % off the forward + backward of a demo chunk).
 A preset written `demo:field=value:...` is that preset with fields overridden (numbers,
 true/false, or comma-separated tuples such as conv_channels=4,8,8), to compare widths.
 """
@@ -23,6 +27,8 @@ true/false, or comma-separated tuples such as conv_channels=4,8,8), to compare w
 from __future__ import annotations
 
 import argparse
+import ctypes
+import os
 import statistics
 import sys
 import time
@@ -105,6 +111,19 @@ def preset_config(spec: str, **fields) -> PolicyNetConfig:
     return getattr(PolicyNetConfig, preset)(**fields)
 
 
+def use_big_heap(limit: int = 1 << 30) -> bool:
+    """mallopt(M_MMAP_THRESHOLD, limit) and mallopt(M_TRIM_THRESHOLD, limit); False where
+    there is no glibc."""
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+    except OSError:
+        return False
+    m_trim_threshold, m_mmap_threshold = -1, -3
+    return bool(libc.mallopt(m_mmap_threshold, limit)) and bool(
+        libc.mallopt(m_trim_threshold, limit)
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--presets", nargs="+", default=["smoke", "demo", "paper"])
@@ -113,7 +132,11 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=6)
     parser.add_argument("--channels", type=int, default=2)
     parser.add_argument("--layouts", action="store_true", help="also time channels_last off")
+    parser.add_argument("--big-heap", action="store_true", help="mallopt 1 GiB thresholds")
     args = parser.parse_args()
+    heap = "default heap"
+    if args.big_heap:
+        heap = "big heap" if use_big_heap() else "big heap unavailable (no glibc)"
     torch.set_num_threads(args.threads)
 
     rows = {}
@@ -143,7 +166,8 @@ def main() -> None:
 
     print(
         f"torch {torch.__version__}, {args.threads} threads, T = {args.frames}, "
-        f"C = {args.channels}, {args.rounds} rounds (median / min ms)"
+        f"C = {args.channels}, {heap}, {args.rounds} rounds (median / min ms), "
+        f"load average {os.getloadavg()[0]:.2f} at the end"
     )
     print(
         f"{'preset':44s} {'actor':>8s} {'critic':>8s} {'MFLOP/step':>10s} "

@@ -18,17 +18,30 @@ name (`reward`, and `cost` for MAPPO-Lagrangian). The authors' network, for comp
 1-channel ConvLSTM at 64 × 64 averaged over time, MLPs for ego and others, no GAT and no
 fusion MLP, a 64-wide GRU (authors_code_facts.md).
 
-Initialisation as MAPPO's: orthogonal weights, zero biases; gain √2 for the hidden layers,
-1 for the recurrent ones (GRU, ConvLSTM), 0.01 for the action mean, 1 for the value heads.
+Layers as MAPPO's: Linear → ReLU → LayerNorm in the fusion MLP, a LayerNorm on the GRU's
+output; orthogonal weights and zero biases, gain √2 for the hidden layers, 1 for the recurrent
+ones (GRU, ConvLSTM), 0.01 for the action mean, 1 for the value heads (the GAT's attention
+vectors keep their Xavier init).
 
-Cost, at T = 6, C = 2 (measured by benchmarks/bench_policy_net.py, torch 2.13 CPU, two threads;
-FLOPs per agent-step of the actor forward by FlopCounterMode; ms for one actor forward of
-B = 24 and one actor forward + backward of a chunk batch L = 20 × N = 24):
+Cost at T = 6, C = 2 (`python benchmarks/bench_policy_net.py`, torch 2.13 CPU, 2 threads, on
+this 2-core machine shared with other jobs, so the minimum over rounds): parameters of the
+actor and of a reward + cost critic, FLOPs per agent-step of one actor forward
+(FlopCounterMode), ms of one actor forward for B = 24 and of one actor forward + backward of
+a chunk batch L = 20 × N = 24:
 
-    preset  actor params  MFLOP/agent-step  forward B=24  fwd+bwd 20×24
-    smoke        TBD            TBD             TBD           TBD
-    demo         TBD            TBD             TBD           TBD
-    paper        TBD            TBD             TBD           TBD
+    preset  actor    critic   MFLOP/agent-step  forward B=24  fwd+bwd 20×24
+    smoke     8,776    8,774        1.46           ~12 ms        ~0.45 s
+    demo     79,416   79,414        4.38           11–14 ms      0.51–0.59 s
+    paper   657,876  657,874       99.2            30–43 ms      2.7–3.0 s
+
+Demo and smoke use 2 × 2 stride-2 convolutions (ConvNeXt's downsampling), measured ~20 % faster
+for forward + backward than 3 × 3 ones (5.6 MFLOP at demo widths); the first convolution over
+2-channel 64 × 64 frames is the largest single cost (oneDNN does poorly at 2 input channels).
+`channels_last` (on by default, taken only with gradients; a no-grad forward measured faster
+without it) cut a paper chunk's forward + backward from 5.2 to 3.0 s and a 1-thread demo one
+from 1.6 to 1.0 s. With glibc's mmap threshold raised (`--big-heap`, a process-wide mallopt a
+training job can make at start-up) both layouts cost the same and a 1-thread demo chunk takes
+0.72 s instead of 1.2–1.3 s: the chunk's activations are recycled instead of page-faulted.
 """
 
 from __future__ import annotations
