@@ -34,7 +34,7 @@ a chunk batch L = 20 × N = 24:
     demo     79,416   79,414        4.38           11–14 ms      0.51–0.59 s
     paper   657,876  657,874       99.2            30–43 ms      2.7–3.0 s
 
-Demo and smoke use 2 × 2 stride-2 convolutions (ConvNeXt's downsampling), measured ~20 % faster
+Demo and smoke use 2 × 2 stride-2 convolutions (ConvNeXt's downsampling), measured ~15 % faster
 for forward + backward than 3 × 3 ones (5.6 MFLOP at demo widths); the first convolution over
 2-channel 64 × 64 frames is the largest single cost (oneDNN does poorly at 2 input channels).
 `channels_last` (on by default, taken only with gradients; a no-grad forward measured faster
