@@ -320,7 +320,7 @@ def test_shapes_for_each_preset(preset):
     ],
 )
 def test_bad_config_values_name_the_field(field, value):
-    with pytest.raises(ValueError, match=rf"^policy\.net\.{field} ") as err:
+    with pytest.raises(ValueError, match=rf"^net\.{field} ") as err:
         PolicyNetConfig.demo(**{field: value, "gat_heads": 4})
     assert "\n" not in str(err.value)
 

@@ -70,7 +70,7 @@ __all__ = [
 ]
 
 VALUE_HEADS = ("reward", "cost")
-OPTION = "policy.net"  # how the options are named in messages (the job's config group)
+OPTION = "net"  # how the options are named in messages (the RunConfig node)
 RELU_GAIN = math.sqrt(2.0)
 ACTION_GAIN = 0.01
 HALF_LOG_TWO_PI = 0.5 * math.log(2.0 * math.pi)
