@@ -10,6 +10,7 @@ same arrays, bit for bit (tests/test_perception_online.py).
     obs, _ = env.reset(seed=0)
     buffer.push(env.world.scans[None], env.world.robot_pose[None], env.world.active[None])
     w = buffer.windows()  # w["ready"] (E, R): robots whose window is complete
+    w = buffer.windows_batched()  # the same arrays, built for every robot at once (faster)
 
 Push the world poses (`env.world.robot_pose`, float64) as a recording stores them; the float32
 `pose` observation works too, rounded. Step 0 of an environment is the first push after it was
@@ -86,15 +87,22 @@ class OnlineWindows:
         self.episodes[idx] += 1
         self._scans[idx], self._poses[idx], self._active[idx] = 0.0, 0.0, False
 
-    def push(self, scans: np.ndarray, poses: np.ndarray, active: np.ndarray) -> None:
+    def push(self, scans: np.ndarray, poses: np.ndarray, active: np.ndarray, envs=None) -> None:
         """Record one step of every environment: scans (E, R, B) ranges, poses (E, R, 3) world
-        poses at which they were taken, active (E, R) bool."""
+        poses at which they were taken, active (E, R) bool. With `envs` (a sequence of n
+        environment indices) the rows (n, R, ...) are one step of those environments only."""
         e, r, b = self.num_envs, self.num_robots, self._scans.shape[3]
+        idx = np.arange(e) if envs is None else np.asarray(envs, dtype=np.int64).reshape(-1)
+        if envs is not None and (
+            ((idx < 0) | (idx >= e)).any() or len(set(idx.tolist())) < len(idx)
+        ):
+            raise ValueError(f"envs must be distinct indices in [0, {e}), got {envs!r}")
+        n = len(idx)
         scans, poses, active = np.asarray(scans), np.asarray(poses), np.asarray(active)
         for name, value, shape in (
-            ("scans", scans, (e, r, b)),
-            ("poses", poses, (e, r, 3)),
-            ("active", active, (e, r)),
+            ("scans", scans, (n, r, b)),
+            ("poses", poses, (n, r, 3)),
+            ("active", active, (n, r)),
         ):
             if value.shape != shape:
                 raise ValueError(f"{name} must have shape {shape}, got {value.shape}")
@@ -102,12 +110,11 @@ class OnlineWindows:
             raise ValueError(f"active must be bool, got {active.dtype}")
         if not np.isfinite(poses[active]).all():
             raise ValueError("poses of active robots must be finite")
-        slot = self.steps % self.length
-        envs = np.arange(e)
-        self._scans[envs, slot] = scans
-        self._poses[envs, slot] = poses
-        self._active[envs, slot] = active
-        self.steps += 1
+        slot = self.steps[idx] % self.length
+        self._scans[idx, slot] = scans
+        self._poses[idx, slot] = poses
+        self._active[idx, slot] = active
+        self.steps[idx] += 1
 
     def track(self, env_index: int) -> Track:
         """Environment env_index's kept steps, oldest first: step k of the track is step
@@ -155,3 +162,10 @@ class OnlineWindows:
                 out["index"][env, robot] = (env, self.episodes[env], robot, t)
                 out["ready"][env, robot] = True
         return out
+
+    def windows_batched(self) -> dict[str, np.ndarray]:
+        """`windows()`, bit for bit, built for every robot at once
+        (`coopuq.perception.batched_windows`): what a policy calls every step."""
+        from coopuq.perception.batched_windows import batched_windows
+
+        return batched_windows(self)
