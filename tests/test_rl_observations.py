@@ -22,6 +22,7 @@ from coopuq.rl.observations import (
     added_uncertainty,
 )
 from coopuq.rl.vector_env import VectorEnv
+from coopuq.sim.env import CoopNavEnv
 from coopuq.sim.scenarios import load_scenario
 
 ENV = load_scenario("train", max_steps=6, num_pedestrians=[3, 4], goal_radius=2.0)
@@ -118,7 +119,7 @@ def test_map_variants_shapes_padding_and_zero_rows(live):
             if net is not None:
                 assert out["pred"].shape == out["unc"].shape == (2, 3, 5, 64, 64)
                 assert not out["pred"][gone].any()
-                assert 0 <= float(out["unc"].min()) and float(out["unc"].max()) <= 1 + 1e-5
+                assert 0 <= float(out["unc"].min()) and float(out["unc"].max()) <= 1
             if batch.truncated.any():  # final observations: still in the world
                 assert out["maps"][torch.from_numpy(batch.truncated)].flatten(1).any(1).all()
                 truncated_seen = True
@@ -226,7 +227,7 @@ def test_recomputed_forecasts_are_the_models_forward(live):
         want = net(rows, samples=4)
     got = out["pred"][torch.from_numpy(w["ready"])]
     assert torch.equal(got, want["pred"]) and torch.equal(
-        out["unc"][torch.from_numpy(w["ready"])], want["uncertainty"]
+        out["unc"][torch.from_numpy(w["ready"])], want["uncertainty"].clamp(0, 1)
     )
 
 
@@ -270,3 +271,28 @@ def test_pushing_some_envs_only(live):
             buf.push(b.scans[:1], b.poses[:1], b.observed[:1], envs=envs)
     with pytest.raises(ValueError, match=r"scans must have shape \(1, 3, 720\)"):
         buf.push(b.scans, b.poses[:1], b.observed[:1], envs=[0])
+
+
+@pytest.mark.parametrize("variant", ["perception", "uncertainty"])
+def test_the_pettingzoo_wrapper_passes_the_api_test(variant):
+    from pettingzoo.test import parallel_api_test
+
+    from coopuq.rl.pettingzoo_obs import PredictiveObservationEnv
+
+    obs_cfg = ObservationConfig(obs=variant, samples=2)
+    net = predictor("early", "uncertainty") if variant == "uncertainty" else None
+    env = PredictiveObservationEnv(ENV, obs_cfg, "early", net, seed=0)
+    parallel_api_test(env, num_cycles=10)
+    obs, _ = env.reset(seed=1)
+    plain = CoopNavEnv(ENV, seed=0)
+    plain_obs, _ = plain.reset(seed=1)
+    for _ in range(ENV.max_steps):
+        for agent, o in obs.items():
+            space = env.observation_space(agent)
+            assert space.contains(o), agent
+            assert np.array_equal(o["ego"][:2], plain_obs[agent]["goal"])
+        actions = {a: env.action_space(a).sample() for a in env.agents}
+        obs, rewards, terms, truncs, infos = env.step(actions)
+        plain_obs, *want = plain.step(actions)
+        assert [rewards, terms, truncs, infos] == want
+    assert not env.agents  # every robot reached its end within max_steps

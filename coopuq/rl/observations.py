@@ -289,6 +289,7 @@ class PolicyObservations:
                 )
             else:
                 pred, unc = predict_fused(self.predictor, picked, self.cfg.samples)
+        unc = unc.clamp(0.0, 1.0)  # eq. 11's 1 / Σw reaches 1 + ε where one map is u = 1
         if every:
             return pred, unc
         shape = (ready.size, *pred.shape[1:])
