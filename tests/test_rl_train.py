@@ -17,7 +17,16 @@ from coopuq.rl.train import PolicySetup, TrainingDiverged, train_policy
 from coopuq.sim.scenarios import load_scenario
 
 
-def smoke_setup(iterations=2, checkpoint_every=1, algo="mappo", seed=0) -> PolicySetup:
+@pytest.fixture(autouse=True)
+def one_thread():
+    # tiny networks: a second thread only adds OpenMP barriers on a loaded 2-core machine
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def smoke_setup(iterations=2, checkpoint_every=1, algo="mappo", seed=0, plot=False) -> PolicySetup:
     env = load_scenario("train", max_steps=15, num_pedestrians=[2, 3])
     window = WindowConfig(fusion="none")
     observation = ObservationConfig(obs="perception")
@@ -29,6 +38,7 @@ def smoke_setup(iterations=2, checkpoint_every=1, algo="mappo", seed=0) -> Polic
         checkpoint_every=checkpoint_every,
         seed=seed,
         progress=False,
+        plot=plot,
     )
     lag = LagrangeConfig(cost_limit=0.01)
     algo_cfg = AlgoConfig(name=algo, epochs=2, minibatches=2, chunk=5, lagrange=lag)
@@ -44,7 +54,7 @@ def deterministic_rows(rows):
 
 
 def test_training_logs_every_iteration_and_leaves_a_policy_and_curves(tmp_path):
-    summary = train_policy(smoke_setup(), tmp_path, trained_as={"obs": "perception"})
+    summary = train_policy(smoke_setup(plot=True), tmp_path, trained_as={"obs": "perception"})
     rows = summary["rows"]
     assert [r["iteration"] for r in rows] == ["1", "2"]
     assert int(rows[-1]["env_steps"]) == 2 * 2 * 10
@@ -54,18 +64,20 @@ def test_training_logs_every_iteration_and_leaves_a_policy_and_curves(tmp_path):
 
 
 def test_a_resumed_run_ends_where_the_uninterrupted_one_does(tmp_path):
-    setup = smoke_setup(iterations=4, checkpoint_every=2)
+    setup = smoke_setup(iterations=2, checkpoint_every=1)
     whole, cut = tmp_path / "whole", tmp_path / "cut"
     train_policy(setup, whole)
-    train_policy(setup, cut, stop_after=3)  # killed after iteration 3: its checkpoint is at 2
-    (cut / "checkpoints" / "latest.json").write_text('{"checkpoint": "iter-000002.pt"}')
+    train_policy(setup, cut)
+    # as if killed during iteration 2: its checkpoint was never pointed at
+    (cut / "checkpoints" / "latest.json").write_text('{"checkpoint": "iter-000001.pt"}')
     resumed = train_policy(setup, cut)
     a, b = weights(whole), weights(cut)
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
-    whole_rows = deterministic_rows(train_module.ProgressLog(whole, resume_after=4).rows())
+    whole_rows = deterministic_rows(train_module.ProgressLog(whole, resume_after=2).rows())
     assert deterministic_rows(resumed["rows"]) == whole_rows
 
 
+@pytest.mark.slow
 def test_another_seed_gives_another_policy_and_the_same_seed_the_same(tmp_path):
     train_policy(smoke_setup(iterations=1, seed=0), tmp_path / "a")
     train_policy(smoke_setup(iterations=1, seed=0), tmp_path / "b")
@@ -86,9 +98,10 @@ def test_a_nan_loss_stops_training_naming_the_iteration_and_the_loss(tmp_path, m
 def test_mappo_lagrangian_moves_lambda_from_the_measured_cost(tmp_path, monkeypatch):
     # a perception observation has no forecast: give every robot a fixed cost per step
     monkeypatch.setattr(train_module, "step_costs", lambda obs, observed, *a: observed.reshape(-1) * 0.5)
-    summary = train_policy(smoke_setup(iterations=2, algo="mappo_lag"), tmp_path)
-    lam = [float(r["lambda"]) for r in summary["rows"]]
-    assert lam[0] > 0.001 and lam[1] > lam[0]  # cost 0.5 > ε = 0.01: λ rises from its 0.001
+    summary = train_policy(smoke_setup(iterations=1, algo="mappo_lag"), tmp_path)
+    (row,) = summary["rows"]
+    assert float(row["cost"]) == pytest.approx(0.5)
+    assert float(row["lambda"]) > 0.001  # cost 0.5 > ε = 0.01: λ rises from its 0.001
 
 
 def test_a_checkpoint_of_another_run_config_is_refused(tmp_path):

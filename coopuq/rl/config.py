@@ -137,6 +137,7 @@ class RLConfig:
     max_time_s: float | None = field(default=None, metadata={"artifact": False})
     log: str = field(default="csv", metadata={"artifact": False})
     progress: bool = field(default=True, metadata={"artifact": False})
+    plot: bool = field(default=True, metadata={"artifact": False})  # learning_curves.png
     accelerator: str = field(default="cpu", metadata={"artifact": False})
 
     def __post_init__(self):
@@ -152,6 +153,7 @@ class RLConfig:
             checks.number("rl.max_time_s", self.max_time_s, strict=True)
         checks.choice("rl.log", self.log, LOGGERS)
         checks.flag("rl.progress", self.progress)
+        checks.flag("rl.plot", self.plot)
         checks.choice("rl.accelerator", self.accelerator, ("cpu", "cuda", "auto"))
 
     @property

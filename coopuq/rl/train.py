@@ -309,7 +309,7 @@ def train_policy(
                 "env_steps": (it + 1) * e_n * rl.rollout,
                 "agent_steps": acted_steps,
                 **tracker.summary(),
-                "cost": mean_cost if predictor is not None else math.nan,
+                "cost": mean_cost if predictor is not None or algo.constrained else math.nan,
                 "lambda": lagrangian.value if algo.constrained else math.nan,
                 "cost_limit": algo.lagrange.cost_limit if algo.constrained else math.nan,
                 "lr": lr,
@@ -336,7 +336,8 @@ def train_policy(
             bar.close()
     save_policy(out / "policy.pt", actor, trained_as or {})
     rows = log.rows()
-    plot_learning_curves(rows, out / "learning_curves.png", _title(setup))
+    if rl.plot:
+        plot_learning_curves(rows, out / "learning_curves.png", _title(setup))
     return {"iterations": len(rows), "rows": rows, "agent_steps_s_total": agent_steps_done}
 
 
