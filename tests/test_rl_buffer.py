@@ -12,7 +12,10 @@ def filled(steps=8, agents=3, hidden=4):
         code = torch.arange(agents, dtype=torch.float32) + 100 * t  # row (t, n) holds 100t + n
         buf.add_observation(
             t,
-            {"maps": code.reshape(-1, 1, 1, 1).expand(agents, 1, 2, 2), "ego": code[:, None].repeat(1, 4)},
+            {
+                "maps": code.reshape(-1, 1, 1, 1).expand(agents, 1, 2, 2),
+                "ego": code[:, None].repeat(1, 4),
+            },
             values=code,
             actor_hidden=code[:, None].repeat(1, hidden),
             critic_hidden=-code[:, None].repeat(1, hidden),
@@ -51,7 +54,9 @@ def test_maps_are_stored_at_half_precision_and_returned_as_float32():
 
 
 def test_a_rollout_that_is_not_a_multiple_of_the_chunk_is_refused():
-    with pytest.raises(ValueError, match=r"rl.rollout \(8\) must be a multiple of algo.chunk \(3\)"):
+    with pytest.raises(
+        ValueError, match=r"rl.rollout \(8\) must be a multiple of algo.chunk \(3\)"
+    ):
         next(filled().minibatches(chunk=3, count=1))
 
 

@@ -18,7 +18,11 @@ from coopuq.rl.checkpoint import (
 
 def state(i):
     opt = torch.optim.Adam(torch.nn.Linear(2, 2).parameters())
-    return {"iteration": torch.tensor(i), "w": torch.full((3,), float(i)), "optim": opt.state_dict()}
+    return {
+        "iteration": torch.tensor(i),
+        "w": torch.full((3,), float(i)),
+        "optim": opt.state_dict(),
+    }
 
 
 def test_the_newest_state_comes_back_and_older_ones_are_pruned(tmp_path):
@@ -26,7 +30,10 @@ def test_the_newest_state_comes_back_and_older_ones_are_pruned(tmp_path):
         save_training_state(tmp_path, i, state(i), {"lr": 0.1})
     iteration, loaded = load_training_state(tmp_path, {"lr": 0.1})
     assert iteration == 3 and loaded["w"].tolist() == [3.0] * 3
-    assert sorted(p.name for p in tmp_path.glob("iter-*.pt")) == ["iter-000002.pt", "iter-000003.pt"]
+    assert sorted(p.name for p in tmp_path.glob("iter-*.pt")) == [
+        "iter-000002.pt",
+        "iter-000003.pt",
+    ]
 
 
 def test_no_checkpoint_is_none(tmp_path):

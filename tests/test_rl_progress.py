@@ -22,7 +22,9 @@ def test_sr_and_cr_count_the_robots_whose_episode_ended():
     truncated = np.array([[False, False, True]])
     events = np.array([[-1, -1, code("timeout")]])
     # robots 0 and 1 left the world: they no longer act, and their rewards do not count
-    tracker.record(np.array([[5.0, 5.0, 1.0]]), np.array([[False, False, True]]), none, truncated, events)
+    tracker.record(
+        np.array([[5.0, 5.0, 1.0]]), np.array([[False, False, True]]), none, truncated, events
+    )
     s = tracker.summary()
     assert s["episodes"] == 3
     assert s["sr"] == 1 / 3 and s["cr"] == 1 / 3

@@ -88,16 +88,16 @@ def test_another_seed_gives_another_policy_and_the_same_seed_the_same(tmp_path):
 
 
 def test_a_nan_loss_stops_training_naming_the_iteration_and_the_loss(tmp_path, monkeypatch):
-    monkeypatch.setattr(
-        train_module, "value_loss", lambda *a, **k: torch.tensor(float("nan"))
-    )
+    monkeypatch.setattr(train_module, "value_loss", lambda *a, **k: torch.tensor(float("nan")))
     with pytest.raises(TrainingDiverged, match=r"iteration 1: the value loss is nan"):
         train_policy(smoke_setup(iterations=1), tmp_path)
 
 
 def test_mappo_lagrangian_moves_lambda_from_the_measured_cost(tmp_path, monkeypatch):
     # a perception observation has no forecast: give every robot a fixed cost per step
-    monkeypatch.setattr(train_module, "step_costs", lambda obs, observed, *a: observed.reshape(-1) * 0.5)
+    monkeypatch.setattr(
+        train_module, "step_costs", lambda obs, observed, *a: observed.reshape(-1) * 0.5
+    )
     summary = train_policy(smoke_setup(iterations=1, algo="mappo_lag"), tmp_path)
     (row,) = summary["rows"]
     assert float(row["cost"]) == pytest.approx(0.5)

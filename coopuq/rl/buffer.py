@@ -94,7 +94,9 @@ class RolloutBuffer:
         """The T·N/chunk chunks (each robot's rollout cut every `chunk` steps) in a random
         order, dealt into `count` minibatches (MAPPO's recurrent generator)."""
         if self.steps % chunk:
-            raise ValueError(f"rl.rollout ({self.steps}) must be a multiple of algo.chunk ({chunk})")
+            raise ValueError(
+                f"rl.rollout ({self.steps}) must be a multiple of algo.chunk ({chunk})"
+            )
         if self.advantages is None:
             raise RuntimeError("set advantages and returns before drawing minibatches")
         per_agent = self.steps // chunk

@@ -81,7 +81,9 @@ def step_costs(obs: dict, observed: np.ndarray, cfg: CostConfig, resolution: flo
     if "pred" not in obs:
         return np.zeros(observed.size)
     pred, unc = (np.asarray(obs[k], np.float32) for k in ("pred", "unc"))
-    cost = prediction_cost(pred.reshape(-1, *pred.shape[2:]), unc.reshape(-1, *unc.shape[2:]), cfg, resolution)
+    cost = prediction_cost(
+        pred.reshape(-1, *pred.shape[2:]), unc.reshape(-1, *unc.shape[2:]), cfg, resolution
+    )
     return np.where(observed.reshape(-1), cost, 0.0)
 
 
@@ -232,8 +234,9 @@ def train_policy(
     log = ProgressLog(out, resume_after=start if resumed is not None else None)
     iterations = rl.iterations if stop_after is None else min(stop_after, rl.iterations)
     tracker = EpisodeTracker(e_n, r_n)
-    venv = None
+    venv = observer = None
     t_start, agent_steps_done = time.perf_counter(), 0
+    timings = defaultdict(float)  # seconds per phase, for benchmarks/bench_rl.py
     bar = _progress_bar(rl, start, iterations)
     try:
         for it in range(start, iterations):
@@ -241,6 +244,7 @@ def train_policy(
             if it == start or it % rl.checkpoint_every == 0:  # a segment starts: fresh envs
                 if venv is not None:
                     venv.close()
+                    timings["predictor"] += observer.timings.get("predictor", 0.0)
                 venv = VectorEnv(setup.env, e_n, seed=segment_seed(rl.seed, it), workers=rl.workers)
                 batch = venv.reset()
                 observer = PolicyObservations(
@@ -266,9 +270,11 @@ def train_policy(
                 x = flat(obs)
                 valid = torch.as_tensor(batch.active.reshape(-1))
                 starts = torch.as_tensor(batch.episode_start.reshape(-1))
+                tick = time.perf_counter()
                 with torch.no_grad():
                     action, log_prob, next_h_actor = actor.act(x, h_actor, starts)
                     values, next_h_critic = critic.values(x, h_critic, starts)
+                timings["policy"] += time.perf_counter() - tick
                 buffer.add_observation(
                     t, x, actions=action, log_probs=log_prob, values=values["reward"],
                     cost_values=values["cost"], valid=valid, starts=starts,
@@ -276,10 +282,16 @@ def train_policy(
                 )  # fmt: skip
                 h_actor, h_critic = next_h_actor, next_h_critic
                 acted = batch.active
+                tick = time.perf_counter()
                 batch = venv.step(action.reshape(e_n, r_n, -1).numpy())
+                tock = time.perf_counter()
+                timings["simulation"] += tock - tick
                 observer.push(batch)
                 obs = observer.build()
+                tick = time.perf_counter()
+                timings["observation"] += tick - tock
                 costs = step_costs(obs, batch.observed, setup.cost, setup.window.resolution)
+                timings["cost"] += time.perf_counter() - tick
                 acted_flat = acted.reshape(-1)
                 buffer.add_outcome(
                     t,
@@ -292,6 +304,7 @@ def train_policy(
                     batch.rewards, acted, batch.terminated, batch.truncated, batch.events
                 )
                 acted_steps += int(acted.sum())
+            tick = time.perf_counter()
             with torch.no_grad():
                 last, _ = critic.values(
                     flat(obs), h_critic, torch.as_tensor(batch.episode_start.reshape(-1))
@@ -302,6 +315,7 @@ def train_policy(
             stats = ppo_update(actor, critic, opts, buffer, algo, lam, it)
             if algo.constrained:
                 lagrangian.update(mean_cost)
+            timings["update"] += time.perf_counter() - tick
             agent_steps_done += acted_steps
             elapsed = time.perf_counter() - t_iter
             row = {
@@ -338,11 +352,21 @@ def train_policy(
     rows = log.rows()
     if rl.plot:
         plot_learning_curves(rows, out / "learning_curves.png", _title(setup))
-    return {"iterations": len(rows), "rows": rows, "agent_steps_s_total": agent_steps_done}
+    if observer is not None:  # the observation's split: grids vs the predictor's forward
+        timings["predictor"] += observer.timings.get("predictor", 0.0)
+    return {
+        "iterations": len(rows),
+        "rows": rows,
+        "agent_steps": agent_steps_done,
+        "wall_s": time.perf_counter() - t_start,
+        "timings": dict(timings),
+    }
 
 
 def _fmt(value) -> str:
-    return "-" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.2f}"
+    return (
+        "-" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.2f}"
+    )
 
 
 def _title(setup: PolicySetup) -> str:
