@@ -47,7 +47,7 @@ JOBS: dict[str, Job] = {
             node="policy",
             schema=PolicyConfig,
             run=policy.run,
-            summary="train a Table II policy (MAPPO / MAPPO-Lagrangian) with the predictor in the loop",
+            summary="train a Table II policy (MAPPO or MAPPO-Lagrangian), predictor in the loop",
         ),
     )
 }
