@@ -80,9 +80,8 @@ def main() -> None:
         f"samples {cfg.policy.samples}"
     )
     print(f"agent-steps/s (iterations 2..{len(run['rows'])}): {steps / seconds:.1f}")
-    print(
-        f"whole run: {run['agent_steps']} agent-steps in {wall:.1f} s (warm-up {warm['wall_s']:.1f} s)"
-    )
+    warm_s = warm["wall_s"]
+    print(f"whole run: {run['agent_steps']} agent-steps in {wall:.1f} s (warm-up {warm_s:.1f} s)")
     for name, value in sorted(run["timings"].items(), key=lambda kv: -kv[1]):
         inside = "  (inside observation)" if name == "predictor" else ""
         print(f"  {name:12s} {value:7.2f} s  {100 * value / total:5.1f} %{inside}")
