@@ -296,3 +296,18 @@ def test_the_pettingzoo_wrapper_passes_the_api_test(variant):
         plain_obs, *want = plain.step(actions)
         assert [rewards, terms, truncs, infos] == want
     assert not env.agents  # every robot reached its end within max_steps
+
+
+@pytest.mark.slow
+def test_a_compiled_backbone_gives_the_same_forecasts(live, monkeypatch):
+    monkeypatch.setattr("coopuq.models.sogmp.reparameterize", lambda mu, logvar: mu)
+    batches, _ = live
+    net = predictor("early", "uncertainty")
+    cfg = ObservationConfig(obs="uncertainty", samples=2)
+    eager = PolicyObservations(cfg, ENV, 2, "early", net)
+    compiled = PolicyObservations(cfg, ENV, 2, "early", net, compile_backbone=True)
+    for batch in batches[:8]:
+        eager.push(batch)
+        compiled.push(batch)
+        a, b = eager.build(), compiled.build()
+        assert torch.allclose(a["maps"], b["maps"], atol=1e-5)

@@ -47,19 +47,24 @@ def _fuse(model, ego_samples: Tensor, nbr_p: Tensor, nbr_u: Tensor | None, batch
 
 
 def predict_fused(
-    model: CooperativePredictor, batch: dict[str, Tensor], samples: int
+    model: CooperativePredictor, batch: dict[str, Tensor], samples: int, backbone=None
 ) -> tuple[Tensor, Tensor]:
     """(pred, unc) of the windows in batch (past (B, τ, S, S); for forecast sharing also
     neighbor_past (B, K, τ, S, S), neighbor_pose, neighbor_mask (B, K), delay (B,)), the
-    neighbours' forecasts recomputed from their windows (`recompute`)."""
+    neighbours' forecasts recomputed from their windows (`recompute`). backbone: what runs
+    `model.backbone` (e.g. a compiled copy; default the backbone itself)."""
     past = batch["past"]
-    if not model.shares_forecasts:
+    backbone = model.backbone if backbone is None else backbone
+    if model.fusion == "middle":
         out = model(batch, samples=samples)
         return out["pred"], out["uncertainty"]
+    if not model.shares_forecasts:  # CooperativePredictor.forward of these modes
+        out = backbone(past, samples=samples)
+        return out["pred"], entropy(out["samples"])
     b, k = batch["neighbor_mask"].shape
     flat = batch["neighbor_past"].reshape(b * k, *past.shape[1:])
     index = torch.nonzero(batch["neighbor_mask"].reshape(-1) > 0).squeeze(1)
-    joint = model.backbone(torch.cat([past, flat[index]]), samples=samples)["samples"]
+    joint = backbone(torch.cat([past, flat[index]]), samples=samples)["samples"]
     nbr = joint[:, b:]  # (M, n, h, S, S)
     h, s = joint.shape[2], joint.shape[-1]
     nbr_p = scatter_rows(nbr.mean(0), index, b * k).reshape(b, k, h, s, s)
@@ -114,12 +119,14 @@ class SharedForecasts:
         ready: np.ndarray,
         neighbor_mask: np.ndarray,
         samples: int,
+        backbone=None,
     ) -> tuple[Tensor, Tensor]:
         """(pred, unc) (B, h, S, S) of the ready robots (E, R) bool, whose windows are rows
         (past (B, τ, S, S), neighbor_pose, neighbor_mask (B, K), delay (B,)); neighbor_mask
         (E, R, K) the windows' own, as numpy. One backbone pass over the B egos; each robot's
         forecast is stored as sent, then every ego fuses what its neighbours sent d steps ago."""
-        out = model.backbone(rows["past"], samples=samples)["samples"]  # (M, B, h, S, S)
+        backbone = model.backbone if backbone is None else backbone
+        out = backbone(rows["past"], samples=samples)["samples"]  # (M, B, h, S, S)
         e_n, r_n = ready.shape
         h, s, device = out.shape[2], out.shape[-1], out.device
         if self.pred is None:

@@ -129,7 +129,9 @@ class PolicyObservations:
     `torch.manual_seed(SeedSequence([seed, n]))` inside `torch.random.fork_rng`, so the
     samples depend on (seed, n) alone and the global torch generator (the policy's) is left
     as it was. With a predictor, call `build` after every `push` (the robots send a forecast
-    every step).
+    every step). compile_backbone: run the backbone through `torch.compile(dynamic=True)` (same
+    computation up to float rounding; about 1.3–1.9× faster on this 2-core CPU after a
+    compilation of about a minute, see benchmarks/bench_rl_observations.py).
     """
 
     def __init__(
@@ -140,8 +142,10 @@ class PolicyObservations:
         fusion: str = "none",
         predictor: CooperativePredictor | None = None,
         seed: int = 0,
+        compile_backbone: bool = False,
     ):
         _check(cfg, fusion, predictor)
+        checks.flag("compile_backbone", compile_backbone)
         self.cfg, self.env_config, self.fusion, self.predictor = cfg, env_config, fusion, predictor
         past, future = (predictor.cfg.past, predictor.cfg.future) if predictor else (5, 5)
         sharing = predictor is not None and predictor.shares_forecasts
@@ -177,6 +181,10 @@ class PolicyObservations:
         )
         self.seed, self.forwards = int(seed), 0
         self.device = next(predictor.parameters()).device if predictor else torch.device("cpu")
+        self.backbone = None
+        if predictor is not None:
+            backbone = predictor.backbone
+            self.backbone = torch.compile(backbone, dynamic=True) if compile_backbone else backbone
         self._last: StepBatch | None = None
         self._built = True
         # seconds spent so far, for benchmarks: windows and maps ("grids"), the forward
@@ -285,10 +293,10 @@ class PolicyObservations:
             torch.manual_seed(seed)
             if self.shared is not None:
                 pred, unc = self.shared.predict(
-                    self.predictor, picked, ready, neighbor_mask, self.cfg.samples
+                    self.predictor, picked, ready, neighbor_mask, self.cfg.samples, self.backbone
                 )
             else:
-                pred, unc = predict_fused(self.predictor, picked, self.cfg.samples)
+                pred, unc = predict_fused(self.predictor, picked, self.cfg.samples, self.backbone)
         unc = unc.clamp(0.0, 1.0)  # eq. 11's 1 / Σw reaches 1 + ε where one map is u = 1
         if every:
             return pred, unc

@@ -4,7 +4,7 @@
         batch = envs.reset()                       # StepBatch, arrays (E, R, ...)
         batch = envs.step(actions)                 # actions (E, R, 2), robot frame, m/s
 
-Env e is `CoopNavEnv(config, seed=env_seed(seed, e))`, a seed drawn from
+Env e is `CoopNavEnv(config, seed=env_seed(seed, e))` (as `ArrayEnv`), a seed drawn from
 `np.random.SeedSequence([seed, e])`, and each env resets from its own generator, so the
 transitions depend on (config, seed, E) alone, not on the number of workers. With workers=W
 each of W processes (the spawn context) owns a contiguous block of envs and talks over a Pipe;
@@ -29,7 +29,7 @@ from coopuq.sim.env import CoopNavEnv
 from coopuq.sim.lidar import beam_angles
 from coopuq.sim.scenarios import EnvConfig
 
-__all__ = ["EnvBlock", "VectorEnv", "env_seed"]
+__all__ = ["ArrayEnv", "EnvBlock", "VectorEnv", "env_seed"]
 
 _JOIN_TIMEOUT_S = 5.0
 
@@ -40,6 +40,16 @@ def env_seed(seed: int, env_index: int) -> int:
     return int(np.random.SeedSequence([seed, env_index]).generate_state(1)[0])
 
 
+class ArrayEnv(CoopNavEnv):
+    """A CoopNavEnv that does not build its per-agent observation dicts (`reset` and `step`
+    return None for each agent's observation): a vector env reads the world's arrays
+    instead (`BlockRecorder`), and the dicts cost about a fifth of a step. Everything else,
+    the rewards, events, truncation and the random draws, is CoopNavEnv's own."""
+
+    def _observe_all(self) -> list:
+        return [None] * len(self.possible_agents)
+
+
 class EnvBlock:
     """Envs first … first + count − 1 of a VectorEnv, stepped one after the other (what one
     worker, or the VectorEnv itself with workers=0, owns)."""
@@ -47,7 +57,7 @@ class EnvBlock:
     def __init__(self, config: EnvConfig, seed: int, first: int, count: int):
         self.config = config
         seeds = [env_seed(seed, e) for e in range(first, first + count)]
-        self.envs = [CoopNavEnv(config, seed=s) for s in seeds]
+        self.envs = [ArrayEnv(config, seed=s) for s in seeds]
         self.recorder = BlockRecorder(count, config.num_robots, config.num_beams)
         self.needs_reset = np.ones(count, bool)
 
