@@ -1,13 +1,17 @@
 """Milliseconds per lockstep step of E envs × R robots: simulation, grids, predictor.
 
-    python benchmarks/bench_rl_observations.py [--envs 8] [--steps 60] [--threads 2]
+    python benchmarks/bench_rl_observations.py [--envs 8] [--steps 60] [--threads 1 2]
+                                               [--compile] [--only perception|coopuq]
 
 Rows: the windows alone (one at a time, `OnlineWindows.windows`, against the batched
 `windows_batched`) for none / early / late with delay 0 and 2, then the whole observation loop
 (VectorEnv.step → PolicyObservations.push → build) for perception (none, early, late) and
 CoopUQ (early, uncertainty fusion, observation "uncertainty", M = 4) with the demo predictor
-(untrained weights: the cost is the same) and both decoders. Actions head for the goal, so
-robots travel, collide and reset as in training. Agent-steps/s count the E × R robots.
+(untrained weights: the cost is the same): the direct decoder with shared and with recomputed
+messages, the autoregressive one, and with --compile the direct decoder through torch.compile
+(its compilation, about a minute, is not timed). Actions head for the goal, so robots travel,
+collide and reset as in training. Agent-steps/s count the E × R robots; the policy and the
+update are not in these numbers.
 """
 
 from __future__ import annotations
@@ -71,9 +75,9 @@ def bench_windows(cfg, envs: int, steps: int) -> None:
             )
 
 
-def bench_loop(cfg, envs: int, steps: int, name: str, obs_cfg, fusion, predictor) -> None:
+def bench_loop(cfg, envs, steps, name, obs_cfg, fusion, predictor, runtime="channels_last"):
     with VectorEnv(cfg, envs, seed=0) as vec:
-        obs = PolicyObservations(obs_cfg, cfg, envs, fusion, predictor, seed=0)
+        obs = PolicyObservations(obs_cfg, cfg, envs, fusion, predictor, 0, runtime)
         batch = vec.reset()
         obs.push(batch)
         out = obs.build()
@@ -104,27 +108,35 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--envs", type=int, default=8)
     parser.add_argument("--steps", type=int, default=60)
-    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--compile", action="store_true")
     parser.add_argument("--skip-windows", action="store_true")
     parser.add_argument("--only", choices=("perception", "coopuq"), default=None)
     args = parser.parse_args()
-    torch.set_num_threads(args.threads)
     cfg = load_scenario("train")
     if not args.skip_windows:
         bench_windows(cfg, args.envs, args.steps)
-    print(f"observation loop, {args.envs} envs, torch threads {torch.get_num_threads()}")
-    for fusion in ("none", "early", "late") if args.only != "coopuq" else ():
-        bench_loop(
-            cfg, args.envs, args.steps, f"perception {fusion}", ObservationConfig(), fusion, None
-        )
-    variants = (("direct", "shared"), ("direct", "recompute"), ("autoregressive", "shared"))
-    for decoder, messages in variants if args.only != "perception" else ():
-        torch.manual_seed(0)
-        model = CooperativePredictor(PredictorConfig.demo(decoder=decoder), "early", "uncertainty")
-        model.eval()
-        obs_cfg = ObservationConfig(obs="uncertainty", samples=4, messages=messages)
-        name = f"CoopUQ M=4 {decoder} {messages}"
-        bench_loop(cfg, args.envs, args.steps, name, obs_cfg, "early", model)
+    for threads in args.threads:
+        torch.set_num_threads(threads)
+        print(f"observation loop, {args.envs} envs, torch threads {torch.get_num_threads()}")
+        for fusion in ("none", "early", "late") if args.only != "coopuq" else ():
+            name = f"perception {fusion}"
+            bench_loop(cfg, args.envs, args.steps, name, ObservationConfig(), fusion, None)
+        variants = [
+            ("direct", "shared", "channels_last"),
+            ("direct", "shared", "eager"),
+            ("direct", "recompute", "channels_last"),
+            ("autoregressive", "shared", "channels_last"),
+        ]
+        if args.compile:
+            variants.append(("direct", "shared", "compile"))
+        for decoder, messages, runtime in variants if args.only != "perception" else ():
+            torch.manual_seed(0)
+            pcfg = PredictorConfig.demo(decoder=decoder)
+            model = CooperativePredictor(pcfg, "early", "uncertainty").eval()
+            obs_cfg = ObservationConfig(obs="uncertainty", samples=4, messages=messages)
+            name = f"CoopUQ M=4 {decoder} {messages} {runtime}"
+            bench_loop(cfg, args.envs, args.steps, name, obs_cfg, "early", model, runtime)
 
 
 if __name__ == "__main__":

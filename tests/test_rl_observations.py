@@ -211,7 +211,7 @@ def test_recomputed_forecasts_are_the_models_forward(live):
     batches, _ = live
     net = predictor("early", "uncertainty")
     cfg = ObservationConfig(obs="prediction", messages="recompute")
-    policy_obs = PolicyObservations(cfg, ENV, 2, "early", net, seed=0)
+    policy_obs = PolicyObservations(cfg, ENV, 2, "early", net, seed=0, runtime="eager")
     for batch in batches[:3]:
         policy_obs.push(batch)
     w = policy_obs.buffer.windows_batched()
@@ -298,16 +298,19 @@ def test_the_pettingzoo_wrapper_passes_the_api_test(variant):
     assert not env.agents  # every robot reached its end within max_steps
 
 
-@pytest.mark.slow
-def test_a_compiled_backbone_gives_the_same_forecasts(live, monkeypatch):
-    monkeypatch.setattr("coopuq.models.sogmp.reparameterize", lambda mu, logvar: mu)
+@pytest.mark.parametrize(
+    "runtime", ["channels_last", pytest.param("compile", marks=pytest.mark.slow)]
+)
+def test_the_faster_runtimes_give_the_same_forecasts(live, runtime):
     batches, _ = live
     net = predictor("early", "uncertainty")
     cfg = ObservationConfig(obs="uncertainty", samples=2)
-    eager = PolicyObservations(cfg, ENV, 2, "early", net)
-    compiled = PolicyObservations(cfg, ENV, 2, "early", net, compile_backbone=True)
-    for batch in batches[:8]:
+    eager = PolicyObservations(cfg, ENV, 2, "early", net, runtime="eager")
+    other = PolicyObservations(cfg, ENV, 2, "early", net, runtime=runtime)
+    for batch in batches[:4]:
         eager.push(batch)
-        compiled.push(batch)
-        a, b = eager.build(), compiled.build()
+        other.push(batch)
+        a, b = eager.build(), other.build()  # the same seeds: the same latent draws
         assert torch.allclose(a["maps"], b["maps"], atol=1e-5)
+    with pytest.raises(ValueError, match="runtime must be channels_last, eager or compile"):
+        PolicyObservations(cfg, ENV, 2, "early", net, runtime="onnx")

@@ -40,20 +40,44 @@ def assert_same(a, b):
         assert x.dtype == y.dtype and np.array_equal(x, y), f.name
 
 
-def test_transitions_do_not_depend_on_the_worker_count_and_a_dead_worker_is_reported():
+def test_transitions_do_not_depend_on_the_worker_count_and_ctrl_c_closes_the_workers():
     cfg = load_scenario("train", **{**SMALL, "max_steps": 6})
     steps = 2 * 6 + 3  # through at least one auto-reset of every env
     with VectorEnv(cfg, 2, seed=4) as local:
         expected = rollout(local, steps)
     assert sum(b.episode_start.all(1).sum() for b in expected[1:]) >= 2
     envs = VectorEnv(cfg, 2, seed=4, workers=2)
+    procs = list(envs._procs)
     try:
         for want, got in zip(expected, rollout(envs, steps), strict=True):
             assert_same(want, got)
-        envs._procs[1].kill()
-        with pytest.raises(RuntimeError, match="environment worker 1 exited unexpectedly"):
+
+        def interrupted(command, actions):  # Ctrl-C while the workers step
+            for conn in envs._conns:
+                conn.send((command, actions[:1]))
+            raise KeyboardInterrupt
+
+        envs._exchange = interrupted
+        with pytest.raises(KeyboardInterrupt):
             envs.step(np.zeros((2, 3, 2)))
-        assert envs._procs == []  # the others were closed
+        assert envs._procs == [] and all(p.exitcode is not None for p in procs)
+        with pytest.raises(RuntimeError, match="closed"):
+            envs.reset()
+    finally:
+        envs.close()
+
+
+@pytest.mark.slow
+def test_a_dead_worker_is_reported_and_the_others_closed():
+    cfg = load_scenario("train", **SMALL)
+    envs = VectorEnv(cfg, 3, seed=0, workers=2)
+    try:
+        envs.reset()
+        procs = list(envs._procs)
+        procs[1].kill()
+        with pytest.raises(RuntimeError, match="environment worker 1 exited unexpectedly"):
+            envs.step(np.zeros((3, 3, 2)))
+        assert envs._procs == [] and procs[0].exitcode == 0
     finally:
         envs.close()
 

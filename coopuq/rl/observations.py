@@ -42,6 +42,7 @@ from coopuq.models.warp import warp_to_ego
 from coopuq.perception.config import WindowConfig
 from coopuq.perception.online import OnlineWindows
 from coopuq.rl.forecasts import MESSAGES, SharedForecasts, predict_fused
+from coopuq.rl.runtime import backbone_runner
 from coopuq.rl.step_batch import StepBatch
 from coopuq.sim.lidar import beam_angles
 from coopuq.sim.scenarios import EnvConfig
@@ -129,9 +130,8 @@ class PolicyObservations:
     `torch.manual_seed(SeedSequence([seed, n]))` inside `torch.random.fork_rng`, so the
     samples depend on (seed, n) alone and the global torch generator (the policy's) is left
     as it was. With a predictor, call `build` after every `push` (the robots send a forecast
-    every step). compile_backbone: run the backbone through `torch.compile(dynamic=True)` (same
-    computation up to float rounding; about 1.3–1.9× faster on this 2-core CPU after a
-    compilation of about a minute, see benchmarks/bench_rl_observations.py).
+    every step). runtime: how the backbone runs (`coopuq.rl.runtime`: channels_last, eager or
+    compile; the same computation up to float rounding).
     """
 
     def __init__(
@@ -142,10 +142,9 @@ class PolicyObservations:
         fusion: str = "none",
         predictor: CooperativePredictor | None = None,
         seed: int = 0,
-        compile_backbone: bool = False,
+        runtime: str = "channels_last",
     ):
         _check(cfg, fusion, predictor)
-        checks.flag("compile_backbone", compile_backbone)
         self.cfg, self.env_config, self.fusion, self.predictor = cfg, env_config, fusion, predictor
         past, future = (predictor.cfg.past, predictor.cfg.future) if predictor else (5, 5)
         sharing = predictor is not None and predictor.shares_forecasts
@@ -181,10 +180,7 @@ class PolicyObservations:
         )
         self.seed, self.forwards = int(seed), 0
         self.device = next(predictor.parameters()).device if predictor else torch.device("cpu")
-        self.backbone = None
-        if predictor is not None:
-            backbone = predictor.backbone
-            self.backbone = torch.compile(backbone, dynamic=True) if compile_backbone else backbone
+        self.backbone = None if predictor is None else backbone_runner(predictor.backbone, runtime)
         self._last: StepBatch | None = None
         self._built = True
         # seconds spent so far, for benchmarks: windows and maps ("grids"), the forward

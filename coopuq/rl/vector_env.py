@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import signal
+import time
 import traceback
 
 import numpy as np
@@ -176,8 +177,16 @@ class VectorEnv:
                 conn.send(("close", None))
             except (BrokenPipeError, EOFError, OSError):
                 pass
-        for proc in procs:
-            proc.join(_JOIN_TIMEOUT_S)
+        deadline = time.monotonic() + _JOIN_TIMEOUT_S
+        for conn, proc in zip(conns, procs, strict=True):
+            # a worker interrupted mid-step may be blocked sending its batch: read it away
+            while proc.is_alive() and time.monotonic() < deadline:
+                try:
+                    if conn.poll(0.05):
+                        conn.recv()
+                except (EOFError, OSError):
+                    break
+            proc.join(max(deadline - time.monotonic(), 0.0))
             if proc.is_alive():
                 proc.terminate()
                 proc.join(_JOIN_TIMEOUT_S)
