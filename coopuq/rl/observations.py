@@ -42,6 +42,7 @@ from coopuq.models.warp import warp_to_ego
 from coopuq.perception.config import WindowConfig
 from coopuq.perception.online import OnlineWindows
 from coopuq.rl.forecasts import MESSAGES, SharedForecasts, predict_fused
+from coopuq.rl.runtime import backbone_runner
 from coopuq.rl.step_batch import StepBatch
 from coopuq.sim.lidar import beam_angles
 from coopuq.sim.scenarios import EnvConfig
@@ -129,7 +130,8 @@ class PolicyObservations:
     `torch.manual_seed(SeedSequence([seed, n]))` inside `torch.random.fork_rng`, so the
     samples depend on (seed, n) alone and the global torch generator (the policy's) is left
     as it was. With a predictor, call `build` after every `push` (the robots send a forecast
-    every step).
+    every step). runtime: how the backbone runs (`coopuq.rl.runtime`: channels_last, eager or
+    compile; the same computation up to float rounding).
     """
 
     def __init__(
@@ -140,6 +142,7 @@ class PolicyObservations:
         fusion: str = "none",
         predictor: CooperativePredictor | None = None,
         seed: int = 0,
+        runtime: str = "channels_last",
     ):
         _check(cfg, fusion, predictor)
         self.cfg, self.env_config, self.fusion, self.predictor = cfg, env_config, fusion, predictor
@@ -177,6 +180,7 @@ class PolicyObservations:
         )
         self.seed, self.forwards = int(seed), 0
         self.device = next(predictor.parameters()).device if predictor else torch.device("cpu")
+        self.backbone = None if predictor is None else backbone_runner(predictor.backbone, runtime)
         self._last: StepBatch | None = None
         self._built = True
         # seconds spent so far, for benchmarks: windows and maps ("grids"), the forward
@@ -285,10 +289,10 @@ class PolicyObservations:
             torch.manual_seed(seed)
             if self.shared is not None:
                 pred, unc = self.shared.predict(
-                    self.predictor, picked, ready, neighbor_mask, self.cfg.samples
+                    self.predictor, picked, ready, neighbor_mask, self.cfg.samples, self.backbone
                 )
             else:
-                pred, unc = predict_fused(self.predictor, picked, self.cfg.samples)
+                pred, unc = predict_fused(self.predictor, picked, self.cfg.samples, self.backbone)
         unc = unc.clamp(0.0, 1.0)  # eq. 11's 1 / Σw reaches 1 + ε where one map is u = 1
         if every:
             return pred, unc
