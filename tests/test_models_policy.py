@@ -142,10 +142,16 @@ def test_map_encoder_equals_the_convlstm_cell_frame_by_frame():
     encoder = seeded(Actor, cfg).trunk.maps
     maps = observation(cfg, 5)["maps"]
 
+    def block_max(frames, p):  # max over p × p blocks, in numpy
+        b, c, s, _ = frames.shape
+        blocks = frames.numpy().reshape(b, c, s // p, p, s // p, p)
+        return torch.from_numpy(blocks.max(axis=(3, 5)))
+
     def reference(maps):
         state = None
         for t in range(maps.shape[1]):
-            state = encoder.lstm(encoder.convs(maps[:, t]), state)
+            frames = block_max(maps[:, t], encoder.input_pool)
+            state = encoder.lstm(encoder.convs(frames), state)
         return torch.relu(encoder.project(state.h.flatten(1)))
 
     with torch.no_grad():
@@ -153,6 +159,7 @@ def test_map_encoder_equals_the_convlstm_cell_frame_by_frame():
         torch.testing.assert_close(encoder(maps), want, atol=1e-6, rtol=1e-5)
     torch.testing.assert_close(encoder(maps), want, atol=1e-6, rtol=1e-5)  # channels_last
     assert isinstance(encoder, MapEncoder) and isinstance(encoder.lstm, ConvLSTMCell)
+    assert encoder.input_pool == 4  # the smoke preset pools, so the block max is exercised
 
 
 def test_a_new_episode_ignores_the_hidden_state_it_was_given():
@@ -327,7 +334,7 @@ def test_bad_config_values_name_the_field(field, value):
 
 def test_lists_from_hydra_become_tuples():
     assert PolicyNetConfig(conv_channels=[16, 32]) == PolicyNetConfig()
-    assert hash(PolicyNetConfig.demo(conv_channels=[4, 8, 8])) == hash(PolicyNetConfig.demo())
+    assert hash(PolicyNetConfig.demo(conv_channels=[8])) == hash(PolicyNetConfig.demo())
 
 
 def test_weights_only_round_trip_reproduces_the_outputs():

@@ -15,7 +15,10 @@ class MapEncoder(nn.Module):
 
     Each frame goes through the stride-2 convolutions (frames batched as B·T; each halves the
     grid, so the ConvLSTM runs at `lstm_size` = S / 2^len(conv_channels)), the ConvLSTM runs
-    over the T frames, and its last hidden map is flattened → linear → ReLU.
+    over the T frames, and its last hidden map is flattened → linear → ReLU. With
+    `input_pool` = p > 1 the frames are max-pooled p × p first (cells of p · 0.1 m): the
+    cheapest way to a faster update, since the first convolution over 64 × 64 frames is the
+    largest cost of the whole network.
 
     The ConvLSTM's gate convolution is linear in [x_t, h_{t−1}], so its input half runs once
     over all B·T frames and only the hidden half stays in the loop (none at t = 0, where
@@ -34,8 +37,10 @@ class MapEncoder(nn.Module):
         lstm_size: int,
         features: int,
         channels_last: bool = True,
+        input_pool: int = 1,
     ):
         super().__init__()
+        self.input_pool = input_pool
         layers, width = [], channels
         pad = (kernel - 1) // 2  # halves an even grid for any kernel
         for out in conv_channels:
@@ -49,6 +54,8 @@ class MapEncoder(nn.Module):
     def forward(self, maps: Tensor) -> Tensor:
         b, t = maps.shape[:2]
         x = maps.reshape(b * t, *maps.shape[2:])
+        if self.input_pool > 1:  # max: an occupied (or uncertain) cell keeps its block occupied
+            x = F.max_pool2d(x, self.input_pool)
         if self.channels_last and torch.is_grad_enabled():
             x = x.contiguous(memory_format=torch.channels_last)
         x = self.convs(x)

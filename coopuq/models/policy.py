@@ -84,6 +84,7 @@ class PolicyNetConfig:
     map_frames: int = 6  # T: 1 + h (prediction, uncertainty) or τ (perception)
     map_channels: int = 2  # C: occupancy and uncertainty, or 1
     map_size: int = 64  # S
+    input_pool: int = 1  # max-pool the maps by this factor first (1: full resolution)
     conv_channels: tuple[int, ...] = (16, 32)  # stride-2 convolutions before the ConvLSTM
     conv_kernel: int = 3
     lstm_hidden: int = 16  # ConvLSTM channels
@@ -129,10 +130,11 @@ class PolicyNetConfig:
                 f"got {checks.describe(channels)}"
             )
         checks.integer(f"{OPTION}.map_size", self.map_size, minimum=1)
-        if self.map_size % (2 ** len(channels)):
+        checks.integer(f"{OPTION}.input_pool", self.input_pool, minimum=1)
+        if self.map_size % (self.input_pool * 2 ** len(channels)):
             raise ValueError(
-                f"{OPTION}.map_size must be a multiple of 2^{len(channels)} (one halving per "
-                f"entry of conv_channels), got {self.map_size}"
+                f"{OPTION}.map_size must be a multiple of input_pool · 2^{len(channels)} (one "
+                f"halving per entry of conv_channels), got {self.map_size}"
             )
         if self.gat_hidden % self.gat_heads:
             raise ValueError(
@@ -150,7 +152,7 @@ class PolicyNetConfig:
     @property
     def lstm_size(self) -> int:
         """The grid the ConvLSTM runs at."""
-        return self.map_size // 2 ** len(self.conv_channels)
+        return self.map_size // self.input_pool // 2 ** len(self.conv_channels)
 
     @classmethod
     def paper(cls, **overrides) -> PolicyNetConfig:
@@ -160,9 +162,13 @@ class PolicyNetConfig:
 
     @classmethod
     def demo(cls, **overrides) -> PolicyNetConfig:
-        """Small enough to train on two CPU cores (≤ ~5 MFLOP per agent-step)."""
+        """Small enough to train on two CPU cores: maps max-pooled to 16 × 16 (0.4 m cells)
+        first, one stride-2 convolution, the ConvLSTM at 8 × 8 (forward + backward of a
+        20 × 24 chunk batch: 1.32 s at full resolution with (4, 8, 8) convolutions, 0.60 s
+        pooled by 2, 0.31 s pooled by 4; one thread, loaded machine, min of 3)."""
         base = {
-            "conv_channels": (4, 8, 8),
+            "input_pool": 4,
+            "conv_channels": (8,),
             "conv_kernel": 2,
             "lstm_hidden": 8,
             "map_features": 64,
@@ -178,7 +184,8 @@ class PolicyNetConfig:
     def smoke(cls, **overrides) -> PolicyNetConfig:
         """Test widths."""
         base = {
-            "conv_channels": (4, 4, 4),
+            "input_pool": 4,
+            "conv_channels": (4,),
             "conv_kernel": 2,
             "lstm_hidden": 4,
             "map_features": 16,

@@ -74,6 +74,7 @@ class RecurrentTrunk(nn.Module):
             cfg.lstm_size,
             cfg.map_features,
             cfg.channels_last,
+            cfg.input_pool,
         )
         # No LayerNorm in the ego MLP: a bias-free ReLU net is positively homogeneous, so a
         # norm at init would discard the goal distance and keep only its direction.
