@@ -27,9 +27,12 @@ from coopuq import checks
 from coopuq.io import write_json_atomic
 from coopuq.models.checkpoint import load_predictor
 from coopuq.models.cooperative import CooperativePredictor
+from coopuq.models.policy import Actor
 from coopuq.pipeline.artifacts import ArtifactStore
 from coopuq.pipeline.recipes import Recipe, artifact_config
+from coopuq.rl.checkpoint import load_policy_state
 from coopuq.rl.config import PolicyConfig
+from coopuq.rl.evaluate import RATES, evaluate_policy
 from coopuq.rl.train import PolicySetup, train_policy
 from coopuq.sim.scenarios import load_scenario
 
@@ -113,6 +116,7 @@ def run(cfg: RunConfig) -> dict:
     for name in RESULTS:
         if (policy_dir / name).is_file():
             shutil.copyfile(policy_dir / name, out / name)
+    evaluation = evaluate(cfg, setup, predictor, policy_dir, trained_as)
     rows = _read_rows(policy_dir / "progress.csv")
     last = rows[-1] if rows else {}
     metrics = {
@@ -129,11 +133,35 @@ def run(cfg: RunConfig) -> dict:
         "policy": str(policy_dir / "policy.pt"),
         "predictor": predictor_key,
         "reused": not summary,
+        "eval": evaluation,
         "elapsed_s": time.perf_counter() - t0,
     }
     write_json_atomic(out / "metrics.json", checks.json_ready(metrics), owner="policy")
     print(f"policy   {policy_dir / 'policy.pt'}\nmetrics  {out / 'metrics.json'}")
     return metrics
+
+
+def evaluate(cfg: RunConfig, setup, predictor, policy_dir: Path, trained_as: dict) -> dict | None:
+    """SR, CR, TR of the trained policy and of the untrained one (the same initialisation)
+    on rl.eval_episodes episodes of rl.eval_scenario, or None when rl.eval_episodes is 0."""
+    rl = cfg.rl
+    if not rl.eval_episodes:
+        return None
+    env = load_scenario(rl.eval_scenario)
+    out = {"scenario": rl.eval_scenario}
+    for name in ("untrained", "trained"):
+        torch.manual_seed(rl.seed)
+        actor = Actor(setup.net)
+        if name == "trained":
+            actor.load_state_dict(load_policy_state(policy_dir / "policy.pt", trained_as))
+        t0 = time.perf_counter()
+        out[name] = evaluate_policy(
+            actor.eval(), setup, predictor, env, rl.eval_episodes, rl.eval_seed
+        )
+        out[name]["wall_s"] = time.perf_counter() - t0
+        rates = "  ".join(f"{k} {out[name][k]:.2f}" for k in RATES)
+        print(f"{name:9s} on {out[name]['episodes']} {rl.eval_scenario} episodes: {rates}")
+    return out
 
 
 def _read_rows(path: Path) -> list[dict]:

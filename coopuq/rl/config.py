@@ -139,6 +139,10 @@ class RLConfig:
     progress: bool = field(default=True, metadata={"artifact": False})
     plot: bool = field(default=True, metadata={"artifact": False})  # learning_curves.png
     accelerator: str = field(default="cpu", metadata={"artifact": False})
+    # after training: SR/CR/TR of the trained and the untrained policy on fresh episodes
+    eval_episodes: int = field(default=0, metadata={"artifact": False})
+    eval_scenario: str = field(default="test", metadata={"artifact": False})
+    eval_seed: int = field(default=10_000, metadata={"artifact": False})  # not a training seed
 
     def __post_init__(self):
         checks.integer("rl.num_envs", self.num_envs, minimum=1)
@@ -155,6 +159,8 @@ class RLConfig:
         checks.flag("rl.progress", self.progress)
         checks.flag("rl.plot", self.plot)
         checks.choice("rl.accelerator", self.accelerator, ("cpu", "cuda", "auto"))
+        checks.integer("rl.eval_episodes", self.eval_episodes, minimum=0)
+        checks.integer("rl.eval_seed", self.eval_seed, minimum=0)
 
     @property
     def iterations(self) -> int:
