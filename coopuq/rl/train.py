@@ -232,6 +232,7 @@ def train_policy(
         torch.set_rng_state(state["torch_rng"])
         print(f"resuming from iteration {start} ({ckpt_dir})")
     log = ProgressLog(out, resume_after=start if resumed is not None else None)
+    wandb_run = _wandb(rl, out, key)
     iterations = rl.iterations if stop_after is None else min(stop_after, rl.iterations)
     tracker = EpisodeTracker(e_n, r_n)
     venv = observer = None
@@ -332,6 +333,8 @@ def train_policy(
                 "wall_s": time.perf_counter() - t_start,
             }
             log.append(row)
+            if wandb_run is not None:
+                wandb_run.log({k: v for k, v in row.items() if v == v}, step=row["env_steps"])
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix(SR=_fmt(row["sr"]), cost=_fmt(row["cost"]), lam=_fmt(lam))
@@ -348,6 +351,8 @@ def train_policy(
             venv.close()
         if bar is not None:
             bar.close()
+        if wandb_run is not None:
+            wandb_run.finish()
     save_policy(out / "policy.pt", actor, trained_as or {})
     rows = log.rows()
     if rl.plot:
@@ -372,6 +377,17 @@ def _fmt(value) -> str:
 def _title(setup: PolicySetup) -> str:
     fusion = "" if setup.fusion == "none" else f", {setup.fusion} fusion"
     return f"{setup.algo.name}: {setup.observation.obs}{fusion} (seed {setup.rl.seed})"
+
+
+def _wandb(rl: RLConfig, out: Path, config: dict):
+    """An offline W&B run in out/wandb when rl.log=wandb (`wandb sync` uploads it later)."""
+    if rl.log != "wandb":
+        return None
+    try:
+        import wandb
+    except ImportError:
+        raise ValueError("rl.log=wandb needs the wandb package: pip install wandb") from None
+    return wandb.init(mode="offline", dir=str(out), config=config, resume="allow")
 
 
 def _progress_bar(rl: RLConfig, start: int, total: int):
