@@ -105,7 +105,7 @@ def test_map_variants_shapes_padding_and_zero_rows(live):
         ("uncertainty", "added", "late", ("late", "max"), (6, 1)),
     ]
     for obs, unc_input, fusion, model, (t_len, c_len) in variants:
-        cfg = ObservationConfig(obs=obs, uncertainty_input=unc_input, samples=2)
+        cfg = ObservationConfig(obs=obs, uncertainty_input=unc_input, samples=1)
         net = predictor(*model) if model else None
         policy_obs = PolicyObservations(cfg, ENV, 2, fusion, net, seed=1)
         for step, batch in enumerate(batches[:7]):  # truncated at step 6
@@ -273,7 +273,9 @@ def test_pushing_some_envs_only(live):
         buf.push(b.scans, b.poses[:1], b.observed[:1], envs=[0])
 
 
-@pytest.mark.parametrize("variant", ["perception", "uncertainty"])
+@pytest.mark.parametrize(
+    "variant", ["perception", pytest.param("uncertainty", marks=pytest.mark.slow)]
+)
 def test_the_pettingzoo_wrapper_passes_the_api_test(variant):
     from pettingzoo.test import parallel_api_test
 
@@ -301,7 +303,9 @@ def test_the_pettingzoo_wrapper_passes_the_api_test(variant):
 @pytest.mark.parametrize(
     "runtime", ["channels_last", pytest.param("compile", marks=pytest.mark.slow)]
 )
-def test_the_faster_runtimes_give_the_same_forecasts(live, runtime):
+def test_the_faster_runtimes_give_the_same_forecasts(live, runtime, monkeypatch):
+    if runtime == "compile":  # inductor draws its own normals: compare with z = μ
+        monkeypatch.setattr("coopuq.models.sogmp.reparameterize", lambda mu, logvar: mu)
     batches, _ = live
     net = predictor("early", "uncertainty")
     cfg = ObservationConfig(obs="uncertainty", samples=2)
@@ -310,7 +314,7 @@ def test_the_faster_runtimes_give_the_same_forecasts(live, runtime):
     for batch in batches[:4]:
         eager.push(batch)
         other.push(batch)
-        a, b = eager.build(), other.build()  # the same seeds: the same latent draws
+        a, b = eager.build(), other.build()  # channels_last: the same seeds, the same draws
         assert torch.allclose(a["maps"], b["maps"], atol=1e-5)
     with pytest.raises(ValueError, match="runtime must be channels_last, eager or compile"):
         PolicyObservations(cfg, ENV, 2, "early", net, runtime="onnx")

@@ -11,8 +11,8 @@ output of `SOGMPPredictor.forward(past, samples=M)` (pred, samples, logits, step
   decoder of the demo predictor, 1.3× for the whole forward, on this 2-core CPU (B = 24, M = 4;
   benchmarks/bench_rl_observations.py). Equal to `eager` up to float rounding (1e-7).
 * `compile`: `torch.compile(backbone, dynamic=True)`: up to 1.9× in isolation, after a
-  compilation of about a minute on this machine (and again whenever shapes it has not seen
-  recompile).
+  compilation of about a minute on this machine. Inductor draws the latent normals with its
+  own generator (seeded from torch's), so its samples differ from eager's for one seed.
 
 The copy is made once: the backbone is frozen (eval mode, no further training).
 """

@@ -18,6 +18,7 @@ is reset by the next `step()` instead of stepped, its actions ignored; that batc
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import signal
 import time
 import traceback
@@ -90,6 +91,7 @@ def _serve(conn, config: EnvConfig, seed: int, first: int, count: int) -> None:
     """A worker's loop: ("reset", None) / ("step", actions) → ("ok", StepBatch); ("close", None)
     ends it. An exception is sent back as ("error", text) and ends it too."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    code = 0
     try:
         block = EnvBlock(config, seed, first, count)
         while True:
@@ -100,12 +102,16 @@ def _serve(conn, config: EnvConfig, seed: int, first: int, count: int) -> None:
     except EOFError:  # the parent went away
         pass
     except Exception as error:  # noqa: BLE001 - every failure goes back to the parent
+        code = 1
         try:
             conn.send(("error", f"{type(error).__name__}: {error}\n{traceback.format_exc()}"))
         except (BrokenPipeError, EOFError, OSError):
             pass
     finally:
         conn.close()
+    # nothing of a worker's needs flushing: skip the interpreter's teardown of its modules,
+    # which takes longer than its whole shutdown otherwise (about 0.3 s here)
+    os._exit(code)
 
 
 def _check_args(config, num_envs, seed, workers) -> None:
