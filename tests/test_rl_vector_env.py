@@ -204,3 +204,20 @@ def test_bad_actions_and_calls_are_one_line_errors():
     ):
         with pytest.raises(ValueError, match=match):
             VectorEnv(cfg, **{"num_envs": 2, "seed": 0, **kwargs})
+
+
+def test_rl_imports_neither_lightning_nor_the_jobs():
+    from pathlib import Path
+
+    import coopuq.rl
+    from tests import test_sim_layering as layering
+
+    forbidden = ("lightning", "pytorch_lightning", "coopuq.lit", "coopuq.jobs", "coopuq.pipeline")
+    modules = sorted(Path(coopuq.rl.__file__).parent.glob("*.py"))
+    assert {"vector_env.py", "observations.py", "pettingzoo_obs.py"} <= {p.name for p in modules}
+    offenders = {
+        p.name: bad
+        for p in modules
+        if (bad := layering.forbidden_imports(p, "coopuq.rl", forbidden))
+    }
+    assert offenders == {}
