@@ -8,8 +8,9 @@ output of `SOGMPPredictor.forward(past, samples=M)` (pred, samples, logits, step
   concatenations are slower in channels-last), then the latent encoder and the decoder, which
   run M · B rows of strided convolutions and transposed convolutions, on a copy of the backbone
   whose weights and inputs are channels-last, where oneDNN's kernels are faster: 1.8× for the
-  decoder of the demo predictor, 1.3× for the whole forward, on this 2-core CPU (B = 24, M = 4;
-  benchmarks/bench_rl_observations.py). Equal to `eager` up to float rounding (1e-7).
+  latent encoder and decoder of the demo predictor (B = 24, M = 4), 306 → 266 ms for the whole
+  CoopUQ forward of E = 8 envs on this 2-core CPU, one thread
+  (benchmarks/bench_rl_observations.py). Equal to `eager` up to float rounding (1e-7).
 * `compile`: `torch.compile(backbone, dynamic=True)`: up to 1.9× in isolation, after a
   compilation of about a minute on this machine. Inductor draws the latent normals with its
   own generator (seeded from torch's), so its samples differ from eager's for one seed.
