@@ -58,7 +58,10 @@ class LagrangeConfig:
     # ε, in the unit of the statistic the trainer passes to update(): by default the mean
     # per-step cost of eq. 12 (the authors' statistic), which with the authors' constants at
     # Δt = 0.1 s is at most 0.16 (0.08 per term); the authors' ε = 1 could never bind.
-    cost_limit: float = 0.02
+    # Measured: the untrained CoopUQ policy (demo, direct-decoder predictor, 8 envs) costs
+    # 0.0094 and 0.0099 per step in its first two iterations, so ε = 0.02 never bound; 0.005
+    # asks the policy to halve it.
+    cost_limit: float = 0.005
     init: float = 0.001  # λ₀ (OmniSafe PPO-Lag)
     lr: float = 0.035  # Adam's learning rate for λ (OmniSafe PPO-Lag)
     max: float = 100.0  # λ is clamped to [0, max] (OmniSafe CPPO-PID penalty_max)
