@@ -11,6 +11,8 @@ footer: |-
     coopuq -m fusion=early,late,none scale=smoke          the Table I sweep in under a minute
     coopuq fusion=early fusion.aggregates=[uncertainty]   CoopUQ's predictor
     coopuq job=episodes scenario=dense_crowd              NavMesh episodes in a dense crowd
+    coopuq job=policy fusion=early policy=coopuq          train CoopUQ's policy (MAPPO-Lagrangian)
+    coopuq job=policy fusion=none policy=perception       the perception-only policy (MAPPO)
     coopuq scale=smoke train.max_steps=10 train.lr=0.1    any option, from the command line
     coopuq --cfg job [overrides]     the composed config: every key you can override
     coopuq --hydra-help              Hydra's own options (launchers, sweepers, logging)
@@ -28,6 +30,9 @@ template: |-
     episodes   simulate `scenario` episodes with the NavMesh policy, render the first, print
                every robot's events and the navigation statistics (SR, CR, TR, NT, PL, AA);
                its options: episodes.count, episodes.policy, episodes.render.{enabled,format,size}
+    policy     train one Table II method's policy with the predictor in the loop (cached,
+               resumable after a kill): progress.csv, learning_curves.png, metrics.json;
+               options under policy.*, algo.*, net.*, cost.* (eq. 12) and rl.*
 
   Main config groups (GROUP=OPTION):
     scale      a preset of sizes for every group: smoke (seconds), demo (default, minutes), cpu, paper
@@ -38,6 +43,9 @@ template: |-
     predictor  the SOGMP++ widths: smoke, demo, paper (set by scale)
     train      the predictor's training (train.max_steps=, train.lr=, ...)
     eval       the evaluation (eval.windows=, eval.seeds=[0,1,2], ...)
+    policy     job=policy: the Table II method: perception, prediction, cmarl_uncertainty, coopuq
+    algo       job=policy: mappo, mappo_lag (each policy picks its own; algo= overrides)
+    net        job=policy: the policy network's widths: smoke, demo, paper (set by scale)
   Every option is typed and can be overridden (KEY=VALUE); `coopuq --cfg job` lists them.
 
   Every group and its options:
