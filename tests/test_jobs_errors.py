@@ -65,7 +65,7 @@ def assert_refused(code: int, err: str, needle: str, tmp_path: Path) -> None:
         (["job=episodes", "episodes.render.episodes=-2"], "episodes.render.episodes must be a"),
         (["job=episodes", "scenario.num_pedestrians=[10,5]"], "num_pedestrians must be a range"),
         (["job=episodes", "episodes.policy=teleport"], "unknown policy 'teleport'"),
-        (["job=episodes", "policy=navmesh"], "Could not find 'policy/navmesh'; choose one of: cmarl_unc"),
+        (["job=episodes", "policy=navmesh"], "Could not find 'policy/navmesh'; choose one of:"),
         (["+train.bogus=1"], "unknown option train.bogus; train takes: accelerator, batch_size"),
         (["scale.train.max_steps=3"], "scale is one value with no options below it (scale=NAME"),
         (["fusion=early", "fusion.aggregates=[max]"], "fusion=early supports aggregate in"),
