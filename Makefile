@@ -48,6 +48,10 @@ bench: setup
 	$(PY) benchmarks/bench_ogm.py
 	$(PY) benchmarks/bench_data.py
 	$(PY) benchmarks/bench_predictor.py
+	$(PY) benchmarks/bench_policy_net.py
+	$(PY) benchmarks/bench_rl_observations.py
+	$(PY) benchmarks/bench_rl.py --threads 1
+	$(PY) benchmarks/bench_rl.py --threads 1 --method coopuq --decoder direct
 
 bench-calibration: setup  # the NavMesh row and stand-still hit rate per scenario (~25 min)
 	$(PY) benchmarks/bench_calibration.py --factors --factor-episodes 100
