@@ -30,11 +30,18 @@ actor and of a reward + cost critic, FLOPs per agent-step of one actor forward
 a chunk batch L = 20 × N = 24:
 
     preset  actor    critic   MFLOP/agent-step  forward B=24  fwd+bwd 20×24
-    smoke     8,776    8,774        1.46           ~12 ms        ~0.45 s
-    demo     79,416   79,414        4.38           11–14 ms      0.51–0.59 s
     paper   657,876  657,874       99.2            30–43 ms      2.7–3.0 s
+    (before input_pool, conv_channels (4, 8, 8) / (4, 4, 4):)
+    demo     79,416   79,414        4.38           11–14 ms      0.51–0.59 s
+    smoke     8,776    8,774        1.46           ~12 ms        ~0.45 s
 
-Demo and smoke use 2 × 2 stride-2 convolutions (ConvNeXt's downsampling), measured ~15 % faster
+Demo and smoke now max-pool the maps by 4 first (`input_pool`) and keep one convolution:
+demo 79,052 / 79,050 parameters, 3.44 MFLOP per agent-step; smoke 8,640 / 8,638, 0.85 MFLOP
+(FlopCounterMode). One actor forward + backward of a 20 × 24 chunk batch at T = 5, C = 1
+(1 thread, loaded machine, min of 3): 1.32 s at full resolution, 0.60 s pooled by 2, 0.31 s
+pooled by 4.
+
+Demo and smoke used 2 × 2 stride-2 convolutions (ConvNeXt's downsampling), measured ~15 % faster
 for forward + backward than 3 × 3 ones (5.6 MFLOP at demo widths); the first convolution over
 2-channel 64 × 64 frames is the largest single cost (oneDNN does poorly at 2 input channels).
 `channels_last` (on by default, taken only with gradients; a no-grad forward measured faster
