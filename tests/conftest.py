@@ -1,6 +1,8 @@
 import os
 from pathlib import Path
 
+import pytest
+
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
@@ -17,3 +19,25 @@ def fixtures_dir() -> Path:
 
 
 REAL_FIXTURES = fixtures_dir() / "real"
+
+
+@pytest.fixture
+def one_torch_thread():
+    """Small torch work on a shared 2-core machine: one thread is several times faster than
+    two (OpenMP barriers); restores the count after the test."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+@pytest.fixture
+def keep_torch_threads():
+    """Jobs set torch's thread count for the process (`threads`); restore it after the test."""
+    import torch
+
+    threads = torch.get_num_threads()
+    yield
+    torch.set_num_threads(threads)

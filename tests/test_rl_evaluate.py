@@ -5,7 +5,9 @@ import torch
 
 from coopuq.models.policy import Actor
 from coopuq.rl.evaluate import RATES, evaluate_policy
-from tests.test_rl_train import one_thread, smoke_setup  # noqa: F401 (the fixture)
+from tests.test_rl_train import smoke_setup
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def test_every_robot_of_every_episode_ends_in_exactly_one_way_and_the_run_repeats():

@@ -14,13 +14,7 @@ from coopuq import run as coopuq_run
 PERCEPTION = ["job=policy", "scale=smoke", "policy=perception", "fusion=none", "threads=1"]
 
 
-@pytest.fixture(autouse=True)
-def _keep_torch_threads():
-    import torch
-
-    threads = torch.get_num_threads()
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("keep_torch_threads")
 
 
 def main(monkeypatch, capsys, tmp_path: Path, *overrides: str) -> tuple[int, str]:

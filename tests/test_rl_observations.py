@@ -29,13 +29,7 @@ ENV = load_scenario("train", max_steps=6, num_pedestrians=[3, 4], goal_radius=2.
 STEPS = 16  # two auto-resets of every env
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    """Small forwards on a shared 2-core machine: one torch thread is several times faster."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def heading_for_goal(batch) -> np.ndarray:

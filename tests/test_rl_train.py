@@ -16,14 +16,7 @@ from coopuq.rl.progress import TIMING
 from coopuq.rl.train import PolicySetup, TrainingDiverged, train_policy
 from coopuq.sim.scenarios import load_scenario
 
-
-@pytest.fixture(autouse=True)
-def one_thread():
-    # tiny networks: a second thread only adds OpenMP barriers on a loaded 2-core machine
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def smoke_setup(iterations=2, checkpoint_every=1, algo="mappo", seed=0, plot=False) -> PolicySetup:

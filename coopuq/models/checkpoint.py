@@ -115,6 +115,24 @@ def _unpickler_detail(err: Exception) -> str:
     return "content other than tensors"
 
 
+def load_weights_only(path: Path):
+    """`torch.load(path, weights_only=True)`: tensors, numbers and containers only, or a
+    one-line CheckpointError (a pickle that would build other objects or call functions is
+    refused before anything runs)."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # e.g. "Detected pickle protocol 4"
+            return torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as err:
+        raise CheckpointError(
+            f"{path}: refused: not a weights-only checkpoint ({_unpickler_detail(err)}); "
+            "loading it could run code"
+        ) from None
+    except (RuntimeError, EOFError, zipfile.BadZipFile, ValueError, OSError) as err:
+        first = next(iter(str(err).strip().splitlines()), "") or type(err).__name__
+        raise CheckpointError(f"{path}: unreadable checkpoint ({first})") from None
+
+
 def _read_weights(path: Path, sha256) -> dict:
     try:
         digest = file_sha256(path)
@@ -125,18 +143,7 @@ def _read_weights(path: Path, sha256) -> dict:
             f"{path}: checksum mismatch ({config_path(path).name} records "
             f"{str(sha256)[:12]}…, file {digest[:12]}…): the file changed or is truncated"
         )
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # e.g. "Detected pickle protocol 4"
-            state = torch.load(path, map_location="cpu", weights_only=True)
-    except pickle.UnpicklingError as err:
-        raise CheckpointError(
-            f"{path}: refused: not a weights-only checkpoint ({_unpickler_detail(err)}); "
-            "loading it could run code"
-        ) from None
-    except (RuntimeError, EOFError, zipfile.BadZipFile, ValueError, OSError) as err:
-        first = next(iter(str(err).strip().splitlines()), "") or type(err).__name__
-        raise CheckpointError(f"{path}: unreadable checkpoint ({first})") from None
+    state = load_weights_only(path)
     if not isinstance(state, dict) or not all(
         isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in state.items()
     ):

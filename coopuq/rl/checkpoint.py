@@ -16,16 +16,17 @@ from __future__ import annotations
 
 import io
 import json
-import pickle
-import warnings
-import zipfile
 from pathlib import Path
 
 import torch
 
 from coopuq.io import file_sha256, write_bytes_atomic, write_json_atomic
-from coopuq.models.checkpoint import CheckpointError, CheckpointMismatchError, _differences
-from coopuq.models.checkpoint import _unpickler_detail as unpickler_detail
+from coopuq.models.checkpoint import (
+    CheckpointError,
+    CheckpointMismatchError,
+    _differences,
+    load_weights_only,
+)
 
 TRAINING_FORMAT = "coopuq-policy-training"
 POLICY_FORMAT = "coopuq-policy"
@@ -64,18 +65,7 @@ def _read(path: Path, fmt: str) -> tuple[dict, dict]:
         raise CheckpointError(f"{weights}: cannot be read ({err.strerror or err})") from None
     if digest != meta.get("sha256"):
         raise CheckpointError(f"{weights}: checksum mismatch: the file changed or is truncated")
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            state = torch.load(weights, map_location="cpu", weights_only=True)
-    except pickle.UnpicklingError as err:
-        raise CheckpointError(
-            f"{weights}: refused: not a weights-only checkpoint ({unpickler_detail(err)}); "
-            "loading it could run code"
-        ) from None
-    except (RuntimeError, EOFError, zipfile.BadZipFile, ValueError, OSError) as err:
-        first = next(iter(str(err).strip().splitlines()), "") or type(err).__name__
-        raise CheckpointError(f"{weights}: unreadable checkpoint ({first})") from None
+    state = load_weights_only(weights)
     if not isinstance(state, dict):
         raise CheckpointError(f"{weights}: not a dict of tensors")
     return meta, state

@@ -386,7 +386,9 @@ def _wandb(rl: RLConfig, out: Path, config: dict):
     try:
         import wandb
     except ImportError:
-        raise ValueError("rl.log=wandb needs the wandb package: pip install coopuq[wandb]") from None
+        raise ValueError(
+            "rl.log=wandb needs the wandb package: pip install coopuq[wandb]"
+        ) from None
     return wandb.init(mode="offline", dir=str(out), config=config, resume="allow")
 
 
