@@ -124,7 +124,11 @@ def plot_learning_curves(rows: list[dict], path: Path, title: str) -> Path:
     axes[0].legend()
     axes[1].plot(steps, column("return"), marker=".", color="tab:green")
     axes[1].set(title="mean episode return (per robot)", ylabel="return")
-    axes[2].plot(steps, column("cost"), marker=".", color="tab:red", label="cost per step")
+    cost = column("cost")
+    axes[2].plot(steps, cost, marker=".", color="tab:red", label="cost per step")
+    if not np.isfinite(cost).any():
+        axes[2].text(0.5, 0.5, "no forecast, no cost\n(perception observation, MAPPO)",
+                     ha="center", va="center", transform=axes[2].transAxes)  # fmt: skip
     limit = column("cost_limit")
     if np.isfinite(limit).any():
         axes[2].plot(steps, limit, ls="--", color="k", label="ε")
