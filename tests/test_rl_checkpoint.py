@@ -82,11 +82,12 @@ def test_a_kill_before_the_pointer_is_written_leaves_the_previous_checkpoint(tmp
 
 def test_policy_weights_round_trip_and_refuse_another_training(tmp_path):
     actor = torch.nn.Linear(3, 2)
-    path = save_policy(tmp_path / "policy.pt", actor, {"obs": "perception"})
-    loaded = load_policy_state(path, {"obs": "perception"})
+    path = save_policy(tmp_path / "policy.pt", actor, {"obs": "perception", "convs": (8, 8)})
+    # a config's tuples come back from the JSON as lists: still the same training
+    loaded = load_policy_state(path, {"obs": "perception", "convs": (8, 8)})
     assert torch.equal(loaded["weight"], actor.weight)
     with pytest.raises(CheckpointMismatchError, match="obs: checkpoint 'perception'"):
-        load_policy_state(path, {"obs": "uncertainty"})
+        load_policy_state(path, {"obs": "uncertainty", "convs": (8, 8)})
     with pytest.raises(FileNotFoundError, match="no such policy checkpoint"):
         load_policy_state(tmp_path / "missing.pt", {})
     assert pickle  # the module is used by the refusal test above

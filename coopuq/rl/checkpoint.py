@@ -72,6 +72,7 @@ def _read(path: Path, fmt: str) -> tuple[dict, dict]:
 
 
 def _check_config(path: Path, saved, wanted: dict) -> None:
+    wanted = json.loads(json.dumps(wanted))  # as the JSON beside the weights holds it (lists)
     diff = _differences(saved if isinstance(saved, dict) else {}, wanted)
     if diff:
         raise CheckpointMismatchError(
