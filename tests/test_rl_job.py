@@ -79,8 +79,13 @@ def test_perception_policy_trains_from_the_command_line_and_is_reused(
     metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
     assert metrics["job"] == "policy" and metrics["iterations"] == 2 and not metrics["reused"]
     assert (tmp_path / "run" / "learning_curves.png").is_file()
-    status, err = main(monkeypatch, capsys, tmp_path, *PERCEPTION, "rl.progress=false")
-    assert status == 0 and json.loads((tmp_path / "run" / "metrics.json").read_text())["reused"]
+    # reused from the cache, and evaluated: the saved policy loads against the live config
+    status, err = main(
+        monkeypatch, capsys, tmp_path, *PERCEPTION, "rl.progress=false", "rl.eval_episodes=2"
+    )
+    assert status == 0, err
+    metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert metrics["reused"] and metrics["eval"]["trained"]["episodes"] == 2
 
 
 @pytest.mark.slow
