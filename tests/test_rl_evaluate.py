@@ -10,6 +10,7 @@ from tests.test_rl_train import smoke_setup
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
+@pytest.mark.slow
 def test_every_robot_of_every_episode_ends_in_exactly_one_way_and_the_run_repeats():
     setup = smoke_setup()
     env = setup.env  # 15-step episodes

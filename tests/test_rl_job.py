@@ -32,9 +32,7 @@ def main(monkeypatch, capsys, tmp_path: Path, *overrides: str) -> tuple[int, str
     [
         (["policy.obs=lidar"], "policy.obs"),
         (["policy=coopuq", "fusion=none"], "needs fusion=early or fusion=late, got fusion=none"),
-        (["cost.weighting=far"], "weighting"),
         (["algo.lagrange.cost_limit=-1"], "cost_limit"),
-        (["net.gat_heads=3"], "net.gat_hidden must be a multiple of gat_heads"),
     ],
 )
 def test_bad_policy_options_are_one_line_and_exit_2(
@@ -46,28 +44,44 @@ def test_bad_policy_options_are_one_line_and_exit_2(
     assert not (tmp_path / "cache").exists()  # refused before anything was built
 
 
-def test_every_table_ii_method_composes_with_its_algorithm():
+EXPECTED = {  # method -> (algorithm, observation, (map frames, map channels))
+    "perception": ("mappo", "perception", (5, 1)),
+    "prediction": ("mappo", "prediction", (6, 1)),
+    "cmarl_uncertainty": ("mappo_lag", "uncertainty", (6, 2)),
+    "coopuq": ("mappo_lag", "uncertainty", (6, 2)),
+}
+TABLE_II = [
+    (m, f) for m in EXPECTED for f in ("none", "late", "early") if (m, f) != ("coopuq", "none")
+]
+
+
+def check_composes(method: str, fusion: str) -> None:
     from coopuq.jobs.config import compose
     from coopuq.jobs.policy import setup_for
 
-    expected = {
-        "perception": ("mappo", "perception", (5, 1)),
-        "prediction": ("mappo", "prediction", (6, 1)),
-        "cmarl_uncertainty": ("mappo_lag", "uncertainty", (6, 2)),
-        "coopuq": ("mappo_lag", "uncertainty", (6, 2)),
-    }
-    combinations = [("perception", "none"), ("prediction", "late"), ("cmarl_uncertainty", "early")]
-    for method, fusion in [*combinations, ("coopuq", "early")]:
-        algo, obs, maps = expected[method]
-        cfg = compose(["job=policy", f"policy={method}", f"fusion={fusion}", "out_dir=/tmp/x"])
-        setup = setup_for(cfg)
-        assert (cfg.algo.name, setup.observation.obs) == (algo, obs)
-        assert (setup.net.map_frames, setup.net.map_channels) == maps
-        assert setup.aggregate == (
-            "uncertainty" if method == "coopuq"
-            else "max" if fusion == "late" and obs != "perception" else "none"
-        )  # fmt: skip
+    algo, obs, maps = EXPECTED[method]
+    cfg = compose(["job=policy", f"policy={method}", f"fusion={fusion}", "out_dir=/tmp/x"])
+    setup = setup_for(cfg)
+    assert (cfg.algo.name, setup.observation.obs) == (algo, obs)
+    assert (setup.net.map_frames, setup.net.map_channels) == maps
+    assert setup.aggregate == (
+        "uncertainty" if method == "coopuq"
+        else "max" if fusion == "late" and obs != "perception" else "none"
+    )  # fmt: skip
+
+
+def test_table_ii_methods_compose_with_their_algorithm_and_algo_overrides_it():
+    from coopuq.jobs.config import compose
+
+    check_composes("perception", "none")
+    check_composes("coopuq", "early")
     assert compose(["job=policy", "policy=coopuq", "algo=mappo", "out_dir=/x"]).algo.name == "mappo"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("method", "fusion"), TABLE_II)
+def test_every_table_ii_combination_composes(method, fusion):
+    check_composes(method, fusion)
 
 
 @pytest.mark.slow

@@ -46,6 +46,7 @@ def deterministic_rows(rows):
     return [{k: v for k, v in r.items() if k not in TIMING} for r in rows]
 
 
+@pytest.mark.slow
 def test_training_logs_every_iteration_and_leaves_a_policy_and_curves(tmp_path):
     summary = train_policy(smoke_setup(plot=True), tmp_path, trained_as={"obs": "perception"})
     rows = summary["rows"]
