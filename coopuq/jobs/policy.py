@@ -33,6 +33,7 @@ from coopuq.pipeline.recipes import Recipe, artifact_config
 from coopuq.rl.checkpoint import load_policy_state
 from coopuq.rl.config import PolicyConfig
 from coopuq.rl.evaluate import RATES, evaluate_policy
+from coopuq.rl.progress import read_rows
 from coopuq.rl.train import PolicySetup, train_policy
 from coopuq.sim.scenarios import load_scenario
 
@@ -59,7 +60,7 @@ def setup_for(cfg: RunConfig) -> PolicySetup:
         )
     window = window_config(cfg, fusion, aggregate, cfg.window.labels)
     window = dataclasses.replace(window, delay=policy.delay, max_delay=None)
-    observation = policy.observation(aggregate)
+    observation = policy.observation()
     frames, channels = observation.map_shape(window.past, window.future)
     net = dataclasses.replace(cfg.net, map_frames=frames, map_channels=channels)
     cost = dataclasses.replace(cfg.cost, dt=env.dt)
@@ -117,7 +118,7 @@ def run(cfg: RunConfig) -> dict:
         if (policy_dir / name).is_file():
             shutil.copyfile(policy_dir / name, out / name)
     evaluation = evaluate(cfg, setup, predictor, policy_dir, trained_as)
-    rows = _read_rows(policy_dir / "progress.csv")
+    rows = read_rows(policy_dir / "progress.csv")
     last = rows[-1] if rows else {}
     metrics = {
         "job": "policy",
@@ -162,12 +163,3 @@ def evaluate(cfg: RunConfig, setup, predictor, policy_dir: Path, trained_as: dic
         rates = "  ".join(f"{k} {out[name][k]:.2f}" for k in RATES)
         print(f"{name:9s} on {out[name]['episodes']} {rl.eval_scenario} episodes: {rates}")
     return out
-
-
-def _read_rows(path: Path) -> list[dict]:
-    import csv
-
-    if not path.is_file():
-        return []
-    with path.open(newline="") as f:
-        return list(csv.DictReader(f))

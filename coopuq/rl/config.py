@@ -89,7 +89,7 @@ class PolicyConfig:
             raise ValueError(
                 f"policy.uncertainty_fusion needs policy.obs=uncertainty, got {self.obs!r}"
             )
-        self.observation(self.aggregate("early"))  # validates the remaining fields
+        self.observation()  # validates the remaining fields
 
     def aggregate(self, fusion: str) -> str:
         """How the predictor of cooperation `fusion` fuses forecasts for this observation."""
@@ -104,7 +104,7 @@ class PolicyConfig:
             return "none"
         return "max" if fusion == "late" else "none"
 
-    def observation(self, aggregate: str) -> ObservationConfig:
+    def observation(self) -> ObservationConfig:
         return ObservationConfig(
             obs=self.obs,
             uncertainty_input=self.uncertainty_input,

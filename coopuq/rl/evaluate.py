@@ -18,6 +18,7 @@ import torch
 from coopuq.models.cooperative import CooperativePredictor
 from coopuq.models.policy import Actor
 from coopuq.rl.observations import PolicyObservations
+from coopuq.rl.train import flat
 from coopuq.rl.vector_env import VectorEnv
 from coopuq.sim.events import (
     COLLISION_HUMAN,
@@ -63,8 +64,7 @@ def evaluate_policy(
         obs = observer.build()
         hidden = actor.initial_hidden(num_envs * r_n)
         while (finished < per_env).any():
-            x = {k: torch.as_tensor(obs[k], dtype=torch.float32).flatten(0, 1) for k in (
-                "maps", "ego", "neighbors", "neighbor_mask")}  # fmt: skip
+            x = flat(obs)
             starts = torch.as_tensor(batch.episode_start.reshape(-1))
             with torch.no_grad():
                 action, _, hidden = actor.act(x, hidden, starts, deterministic=True)

@@ -76,6 +76,14 @@ class EpisodeTracker:
         }
 
 
+def read_rows(path: Path) -> list[dict]:
+    """The rows of a progress.csv as dicts of strings ([] if there is none)."""
+    if not Path(path).is_file():
+        return []
+    with Path(path).open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
 class ProgressLog:
     """progress.csv in `out_dir`, appended one row per iteration."""
 
@@ -88,10 +96,7 @@ class ProgressLog:
         write_text_atomic(self.path, "\n".join(lines) + "\n", owner="progress")
 
     def rows(self) -> list[dict]:
-        if not self.path.is_file():
-            return []
-        with self.path.open(newline="") as f:
-            return list(csv.DictReader(f))
+        return read_rows(self.path)
 
     def append(self, row: dict) -> None:
         with self.path.open("a") as f:

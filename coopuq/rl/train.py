@@ -169,13 +169,12 @@ def compute_targets(buffer, last_values, last_cost_values, norms, algo: AlgoConf
         ("cost_", buffer.cost_values, last_cost_values, norms[1]),
     ):
         signal = (buffer.costs if prefix else buffer.rewards).numpy()
-        values = (norm.denormalize(raw) if algo.value_norm else raw).numpy()
-        last = (norm.denormalize(last) if algo.value_norm else last).numpy()
-        next_values = np.concatenate([values[1:], last.reshape(1, -1)])
+        values = norm.denormalize(raw) if algo.value_norm else raw
+        last = norm.denormalize(last) if algo.value_norm else last
         adv, ret = gae(
             signal,
-            values,
-            next_values,
+            values.numpy(),
+            buffer.next_values(values, last).numpy(),
             buffer.terminated.numpy(),
             buffer.truncated.numpy(),
             valid,
