@@ -215,3 +215,17 @@ def convex_polygon_distance(a: np.ndarray, b: np.ndarray) -> float:
 def inflated_area(poly: np.ndarray, radius: float) -> float:
     """Area of a convex polygon grown by a disk (Steiner: A + P r + pi r^2)."""
     return abs(signed_area(poly)) + polygon_perimeter(poly) * radius + np.pi * radius**2
+
+
+def nearest_disk_clearance(
+    centres: np.ndarray, radius: float, others: np.ndarray, other_radii: np.ndarray
+) -> np.ndarray:
+    """(N,) clearance of N disks of one radius to the nearest of M other disks:
+    min_j |c_i − o_j| − ρ − ρ_j (0 is touching, negative is overlap).
+
+    centres (N, 2), others (M, 2), other_radii (M,); +inf for every disk when M = 0.
+    """
+    if len(others) == 0:
+        return np.full(len(centres), np.inf)
+    d = np.linalg.norm(centres[:, None, :] - others[None, :, :], axis=-1)
+    return np.min(d - other_radii[None, :], axis=1) - radius

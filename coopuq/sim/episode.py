@@ -22,6 +22,8 @@ class EpisodeRecord:
     events: dict[str, str]
     end_step: dict[str, int]
     returns: dict[str, float]
+    # (T+1, N) m to the nearest pedestrian (World.pedestrian_clearance); None: not recorded
+    clearance: np.ndarray | None = None
     log: list[tuple[float, str, str]] = field(default_factory=list)  # (time, agent, event)
     states: list[dict] = field(default_factory=list)  # world snapshots when recorded
 
@@ -40,6 +42,7 @@ def run_episode(
         reset_policy(env)
     w = env.world
     poses, vels, active = [w.robot_pose.copy()], [w.robot_vel.copy()], [w.active.copy()]
+    clearance = [w.pedestrian_clearance()]
     states = [env.world_state()] if record_states else []
     returns = dict.fromkeys(env.possible_agents, 0.0)
     events: dict[str, str] = {}
@@ -56,6 +59,7 @@ def run_episode(
         poses.append(w.robot_pose.copy())
         vels.append(w.robot_vel.copy())
         active.append(w.active.copy())
+        clearance.append(w.pedestrian_clearance())
         if record_states:
             states.append(env.world_state())
     return EpisodeRecord(
@@ -67,6 +71,7 @@ def run_episode(
         events,
         end_step,
         returns,
+        np.array(clearance),
         log,
         states,
     )

@@ -16,6 +16,7 @@ import numpy as np
 import pymunk
 import pymunk.batch as batch
 
+from coopuq.geometry import nearest_disk_clearance
 from coopuq.sim.events import COLLISION_HUMAN, COLLISION_OBSTACLE, COLLISION_ROBOT, COLLISIONS, GOAL
 from coopuq.sim.lidar import beam_angles, polygon_segments, raycast, rectangle_segments
 from coopuq.sim.navigation import NavGraph
@@ -192,6 +193,13 @@ class World:
     def distances_to_goal(self) -> np.ndarray:
         d = self.robot_goal - self.robot_pose[:, :2]
         return np.hypot(d[:, 0], d[:, 1])
+
+    def pedestrian_clearance(self) -> np.ndarray:
+        """(N,) each robot's clearance (m) to its nearest pedestrian, body to body (+inf with
+        no pedestrians): what the social metrics ITR and SD read (coopuq.metrics.social)."""
+        return nearest_disk_clearance(
+            self.robot_pose[:, :2], self.cfg.robot.radius, self.crowd.position, self.crowd.radius
+        )
 
     def step(self, actions: np.ndarray) -> list[str | None]:
         """Advance by dt with robot-frame actions (N, 2) (rows of inactive robots are ignored).
