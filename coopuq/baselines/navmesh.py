@@ -51,10 +51,13 @@ class NavMeshPolicy:
         path = self._graph.shortest_path(w.robot_pose[i, :2], goal)
         return np.vstack([path, w.robot_goal[i][None]])
 
-    def __call__(self, env: CoopNavEnv) -> dict[str, np.ndarray]:
+    def world_velocities(self, env: CoopNavEnv) -> dict[str, np.ndarray]:
+        """{running agent: (2,) world-frame velocity, m/s} along its path, without noise: full
+        speed towards the next waypoint, slowing down within 0.3 s of it. Counts one step (the
+        replanning clock): call it once per step, or call the policy instead."""
         w, vmax = env.world, env.config.robot.max_speed
         self._steps += 1
-        actions = {}
+        velocities = {}
         for agent in env.agents:
             i = env.possible_agents.index(agent)
             pos = w.robot_pose[i, :2]
@@ -69,8 +72,15 @@ class NavMeshPolicy:
             self._paths[agent] = path
             d = path[0] - pos
             dist = np.hypot(*d)
-            v = d / max(dist, 1e-9) * min(vmax, dist / 0.3)
+            velocities[agent] = d / max(dist, 1e-9) * min(vmax, dist / 0.3)
+        return velocities
+
+    def __call__(self, env: CoopNavEnv) -> dict[str, np.ndarray]:
+        w = env.world
+        actions = {}
+        for agent, v in self.world_velocities(env).items():
             if self.noise > 0:
                 v = v + self.rng.normal(0.0, self.noise, 2)
-            actions[agent] = rotate_vectors(v, -w.robot_pose[i, 2]).astype(np.float32)
+            heading = w.robot_pose[env.possible_agents.index(agent), 2]
+            actions[agent] = rotate_vectors(v, -heading).astype(np.float32)
         return actions

@@ -70,7 +70,7 @@ def leg_circles(
     return legs
 
 
-def _wall_obstacles(width: float, height: float, t: float = 1.0) -> list[np.ndarray]:
+def wall_obstacles(width: float, height: float, t: float = 1.0) -> list[np.ndarray]:
     """The arena border as four counter-clockwise slabs just outside [0, W] x [0, H]."""
     boxes = [
         (-t, -t, width + t, 0.0),
@@ -148,7 +148,7 @@ class Crowd:
             sim.add_agent((float(p[0]), float(p[1])))
             sim.set_agent_radius(i, float(self.radius[i]))
             sim.set_agent_max_speed(i, float(self.max_speed[i]))
-        for poly in [*obstacles, *_wall_obstacles(width, height)]:
+        for poly in [*obstacles, *wall_obstacles(width, height)]:
             sim.add_obstacle([(float(x), float(y)) for x, y in poly])
         sim.process_obstacles()
         return sim
