@@ -13,6 +13,7 @@ from tqdm import tqdm
 
 from coopuq import checks
 from coopuq.baselines.navmesh import NavMeshPolicy
+from coopuq.baselines.orca import OrcaPolicy
 from coopuq.io import write_json_atomic
 from coopuq.metrics import robot_outcomes, summarize
 from coopuq.sim.env import CoopNavEnv
@@ -21,7 +22,8 @@ from coopuq.sim.episode import EpisodeRecord, run_episode
 if TYPE_CHECKING:
     from coopuq.jobs.config import RunConfig
 
-POLICIES = {"navmesh": NavMeshPolicy}
+# orca: privileged (the pedestrians' true states), not in the paper: coopuq/baselines/orca.py
+POLICIES = {"navmesh": NavMeshPolicy, "orca": OrcaPolicy}
 FORMATS = ("gif", "mp4")
 MIN_RENDER_SIZE = 32  # the renderer's smallest image
 
@@ -50,7 +52,7 @@ class EpisodesConfig:
     `max_steps` is the episode length."""
 
     count: int = 20  # episodes, with seeds seed, seed + 1, ...
-    policy: str = "navmesh"  # the goal-seeking baseline: shortest paths on the static map
+    policy: str = "navmesh"  # shortest paths on the static map; or orca (privileged)
     render: RenderConfig = field(default_factory=RenderConfig)
 
     def __post_init__(self):

@@ -27,9 +27,11 @@ template: |-
   Jobs (job=NAME):
     predict    (default) Table I for one fusion mode: dataset (cached) -> predictor training
                (cached) -> evaluation -> metrics.json; a sweep over fusion writes table1.{md,csv,tex}
-    episodes   simulate `scenario` episodes with the NavMesh policy, render the first, print
+    episodes   simulate `scenario` episodes with `episodes.policy`, render the first, print
                every robot's events and the navigation statistics (SR, CR, TR, NT, PL, AA);
-               its options: episodes.count, episodes.policy, episodes.render.{enabled,format,size}
+               its options: episodes.count, episodes.policy (navmesh, or orca: reciprocal
+               avoidance with the pedestrians' true states, privileged),
+               episodes.render.{enabled,format,size}
     policy     train one Table II method's policy with the predictor in the loop (cached,
                resumable after a kill): progress.csv, learning_curves.png, metrics.json;
                options under policy.*, algo.*, net.*, cost.* (eq. 12) and rl.*
