@@ -1,8 +1,8 @@
 """A Hydra callback: when a multirun ends, write the report of each kind of job it ran.
 
 Every job writes `metrics.json` with a `"job"` field; `REPORTERS` maps that name to what
-reports a sweep of such jobs (Table I and the Fig. 4 panel for `predict`; Table II joins for
-the policy jobs). Jobs with no reporter (`episodes`) are skipped.
+reports a sweep of such jobs (Table I and the Fig. 4 panel for `predict`, Table II and Fig. 3
+for `navigate`). Jobs with no reporter (`episodes`, `policy`) are skipped.
 """
 
 from __future__ import annotations
@@ -39,24 +39,61 @@ def report_table1(sweep_dir: Path) -> None:
         print(f"figure   skipped: {err}")
 
 
-REPORTERS: dict[str, Callable[[Path], None]] = {"predict": report_table1}
+def report_table2(sweep_dir: Path) -> None:
+    """Table II (Markdown, CSV, LaTeX) and Fig. 3 from the sweep's navigate jobs."""
+    from coopuq.report.fig3 import write_fig3
+    from coopuq.report.table2 import write_table2
+
+    try:
+        paths = write_table2(sweep_dir)
+    except (ValueError, OSError) as err:
+        print(f"table    skipped: {err}")
+        return
+    for p in paths:
+        print(f"table    {p}")
+    if paths:
+        print((sweep_dir / "table2.md").read_text())
+    try:
+        fig = write_fig3(sweep_dir, skipped=lambda line: None)  # write_table2 said it
+        if fig is not None:
+            print(f"figure   {fig}")
+    except (ValueError, OSError) as err:
+        print(f"figure   skipped: {err}")
+
+
+REPORTERS: dict[str, Callable[[Path], None]] = {
+    "predict": report_table1,
+    "navigate": report_table2,
+}
+
+
+def scan_jobs(sweep_dir: Path) -> tuple[list[str], list[tuple[Path, str]]]:
+    """The `"job"` names of the metrics.json files under `sweep_dir`, sorted, and the files
+    left out (not readable, not JSON, no `"job"` field), each with why."""
+    names, bad = set(), []
+    for path in sorted(Path(sweep_dir).rglob("metrics.json")):
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+        except OSError as err:
+            bad.append((path, f"not readable ({type(err).__name__})"))
+            continue
+        except (UnicodeDecodeError, json.JSONDecodeError) as err:
+            bad.append((path, f"not valid JSON ({type(err).__name__})"))
+            continue
+        if isinstance(data, dict) and isinstance(data.get("job"), str):
+            names.add(data["job"])
+        else:
+            bad.append((path, 'no "job" field'))
+    return sorted(names), bad
 
 
 def jobs_in(sweep_dir: Path) -> list[str]:
     """The `"job"` names of the metrics.json files under `sweep_dir`, sorted; a file that
     cannot be read or names no job is reported in one line and left out."""
-    names = set()
-    for path in sorted(Path(sweep_dir).rglob("metrics.json")):
-        try:
-            data = json.loads(path.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-            print(f"report   skipped {path}: not readable JSON ({type(err).__name__})")
-            continue
-        if isinstance(data, dict) and isinstance(data.get("job"), str):
-            names.add(data["job"])
-        else:
-            print(f'report   skipped {path}: no "job" field')
-    return sorted(names)
+    names, bad = scan_jobs(sweep_dir)
+    for path, why in bad:
+        print(f"report   skipped {path}: {why}")
+    return names
 
 
 def report_sweep(sweep_dir: Path) -> list[str]:
