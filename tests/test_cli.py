@@ -185,6 +185,7 @@ def test_help_lists_the_jobs_and_groups(tmp_path, entry):
 def tiny(steps: int = 2, progress: bool = False) -> list[str]:
     """Overrides for a prediction job with the smallest sizes (no cooperation)."""
     return [
+        "job=predict",
         "scale=smoke",
         "fusion=none",
         "threads=1",

@@ -11,3 +11,4 @@ eval: {windows: 10000, batch_size: 32, samples: 8, fps_windows: 100, fps_repeats
 scenario: {max_steps: 400}
 episodes: {count: 200, render: {size: 640}}
 rl: {num_envs: 8, rollout: 200, total_env_steps: 1500000, checkpoint_every: 5}
+navigate: {episodes: 300, num_envs: 10}  # per scenario and training seed

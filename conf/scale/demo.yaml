@@ -13,3 +13,5 @@ eval: {windows: 300, batch_size: 32, samples: 4, fps_windows: 20, fps_repeats: 3
 scenario: {max_steps: 400}                 # job=episodes: 40 s episodes
 episodes: {count: 20, render: {size: 480}}
 rl: {num_envs: 8, rollout: 100, total_env_steps: 48000, checkpoint_every: 10}
+navigate: {episodes: 100, num_envs: 10}  # per scenario and training seed
+paper: {policy_env_steps: 4000, episodes: 10}   # make demo: a pipeline check in < 1 h, not a result

@@ -12,3 +12,4 @@ scenario: {max_steps: 400}
 episodes: {count: 1000, render: {size: 640}}
 rl: {num_envs: 10, rollout: 1000, total_env_steps: 1500000, checkpoint_every: 5}
 policy: {samples: 8}
+navigate: {episodes: 1000, num_envs: 10}  # per scenario and training seed

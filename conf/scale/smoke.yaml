@@ -13,3 +13,4 @@ episodes: {count: 1, render: {size: 320}}
 rl: {num_envs: 2, rollout: 20, total_env_steps: 80, checkpoint_every: 1, max_steps: 60}
 algo: {chunk: 10, minibatches: 2, epochs: 2}
 policy: {samples: 2}
+navigate: {episodes: 2, num_envs: 2, max_steps: 60}  # per scenario and training seed

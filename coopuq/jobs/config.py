@@ -11,7 +11,7 @@ presets), `train` (TrainConfig), `eval` (EvalConfig), `fusion` (FusionConfig); t
 presets set them; `window` (WindowConfig) and `episodes` (job=episodes) are plain nodes.
 job=policy reads `policy` (PolicyConfig, one YAML per Table II method, which also picks
 `algo`), `algo` (AlgoConfig: mappo, mappo_lag), `net` (PolicyNetConfig's presets), `cost`
-(eq. 12) and `rl` (RLConfig). The
+(eq. 12) and `rl` (RLConfig); job=navigate `navigate` (NavigateConfig) and the same `policy`. The
 nodes `coopuq-dataset build` shares (scale, seed, workers, out_dir, dataset) are its own
 schema, coopuq.data.build_config.BuildConfig, which RunConfig extends.
 """
@@ -27,6 +27,8 @@ from coopuq.data.build_config import BuildConfig
 from coopuq.data.windows import WindowConfig
 from coopuq.jobs.episodes import EpisodesConfig
 from coopuq.jobs.groups import SCHEMA, STORED_GROUPS
+from coopuq.jobs.navigate import NavigateConfig
+from coopuq.jobs.paper import PaperConfig
 from coopuq.jobs.predict import FusionConfig
 from coopuq.lit.evaluate import EvalConfig
 from coopuq.lit.train import TrainConfig
@@ -41,7 +43,7 @@ from coopuq.sim.scenarios import EnvConfig
 class RunConfig(BuildConfig):
     """Everything a job may read; each job reads the nodes it needs (coopuq.jobs.registry)."""
 
-    job: str = "predict"  # coopuq.jobs.registry.JOBS
+    job: str = "paper"  # coopuq.jobs.registry.JOBS
     threads: int = 2  # torch threads (2 is fastest on a 2-core machine)
     cache_dir: str = "runs/cache"  # datasets and checkpoints, keyed by their recipe
     scenario: EnvConfig = field(default_factory=EnvConfig)  # the world of job=episodes
@@ -56,6 +58,8 @@ class RunConfig(BuildConfig):
     net: PolicyNetConfig = field(default_factory=PolicyNetConfig.demo)  # the policy's widths
     cost: CostConfig = field(default_factory=CostConfig)  # eq. 12
     rl: RLConfig = field(default_factory=RLConfig)  # job=policy: the training run
+    navigate: NavigateConfig = field(default_factory=NavigateConfig)  # job=navigate
+    paper: PaperConfig = field(default_factory=PaperConfig)  # job=paper: the whole pipeline
 
     def __post_init__(self):
         from coopuq.jobs.registry import job_named

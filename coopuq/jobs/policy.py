@@ -90,12 +90,34 @@ def frozen_predictor(cfg: RunConfig, setup: PolicySetup) -> tuple[CooperativePre
     return model, ckpt.parent.name
 
 
-def run(cfg: RunConfig) -> dict:
-    torch.set_num_threads(cfg.threads)
-    t0 = time.perf_counter()
+@dataclasses.dataclass
+class TrainedPolicy:
+    """A Table II policy ready to act: its setup, its frozen predictor (None for perception),
+    the cached directory holding policy.pt, and what it was trained as (for loading)."""
+
+    setup: PolicySetup
+    predictor: CooperativePredictor | None
+    predictor_key: str | None
+    directory: Path
+    trained_as: dict
+    trained_now: dict  # train_policy's summary when this call trained it, else {}
+
+    def actor(self, seed: int) -> Actor:
+        torch.manual_seed(seed)
+        actor = Actor(self.setup.net)
+        state = load_policy_state(self.directory / "policy.pt", self.trained_as)
+        actor.load_state_dict(state)
+        return actor.eval()
+
+
+def prepare(cfg: RunConfig) -> TrainedPolicy:
+    """The cached policy of `cfg` (trained, or resumed, first when it is not complete)."""
+    if cfg.policy.is_baseline:
+        raise ValueError(
+            f"policy={cfg.policy.method} is a baseline with nothing to train: "
+            f"evaluate it with job=navigate"
+        )
     setup = setup_for(cfg)
-    out = Path(cfg.out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     predictor, predictor_key = (None, None)
     if cfg.policy.uses_predictor:
         predictor, predictor_key = frozen_predictor(cfg, setup)
@@ -106,7 +128,7 @@ def run(cfg: RunConfig) -> dict:
         "aggregate": setup.aggregate,
         "predictor": predictor_key,
     }
-    summary = {}
+    summary: dict = {}
 
     def build(directory: Path) -> None:
         key = json.loads(json.dumps(checks.json_ready(recipe.config)))
@@ -114,10 +136,20 @@ def run(cfg: RunConfig) -> dict:
 
     recipe = policy_recipe(setup, cfg.policy, predictor_key, build)
     policy_dir = ArtifactStore(cfg.cache_dir).make(recipe)
+    return TrainedPolicy(setup, predictor, predictor_key, policy_dir, trained_as, summary)
+
+
+def run(cfg: RunConfig) -> dict:
+    torch.set_num_threads(cfg.threads)
+    t0 = time.perf_counter()
+    out = Path(cfg.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    trained = prepare(cfg)
+    setup, policy_dir = trained.setup, trained.directory
     for name in RESULTS:
         if (policy_dir / name).is_file():
             shutil.copyfile(policy_dir / name, out / name)
-    evaluation = evaluate(cfg, setup, predictor, policy_dir, trained_as)
+    evaluation = evaluate(cfg, trained)
     rows = read_rows(policy_dir / "progress.csv")
     last = rows[-1] if rows else {}
     metrics = {
@@ -132,8 +164,8 @@ def run(cfg: RunConfig) -> dict:
         "env_steps": int(float(last.get("env_steps", 0) or 0)),
         "final": last,
         "policy": str(policy_dir / "policy.pt"),
-        "predictor": predictor_key,
-        "reused": not summary,
+        "predictor": trained.predictor_key,
+        "reused": not trained.trained_now,
         "eval": evaluation,
         "elapsed_s": time.perf_counter() - t0,
     }
@@ -142,7 +174,7 @@ def run(cfg: RunConfig) -> dict:
     return metrics
 
 
-def evaluate(cfg: RunConfig, setup, predictor, policy_dir: Path, trained_as: dict) -> dict | None:
+def evaluate(cfg: RunConfig, trained: TrainedPolicy) -> dict | None:
     """SR, CR, TR of the trained policy and of the untrained one (the same initialisation)
     on rl.eval_episodes episodes of rl.eval_scenario, or None when rl.eval_episodes is 0."""
     rl = cfg.rl
@@ -151,13 +183,14 @@ def evaluate(cfg: RunConfig, setup, predictor, policy_dir: Path, trained_as: dic
     env = load_scenario(rl.eval_scenario)
     out = {"scenario": rl.eval_scenario}
     for name in ("untrained", "trained"):
-        torch.manual_seed(rl.seed)
-        actor = Actor(setup.net)
         if name == "trained":
-            actor.load_state_dict(load_policy_state(policy_dir / "policy.pt", trained_as))
+            actor = trained.actor(rl.seed)
+        else:
+            torch.manual_seed(rl.seed)
+            actor = Actor(trained.setup.net).eval()
         t0 = time.perf_counter()
         out[name] = evaluate_policy(
-            actor.eval(), setup, predictor, env, rl.eval_episodes, rl.eval_seed
+            actor, trained.setup, trained.predictor, env, rl.eval_episodes, rl.eval_seed
         )
         out[name]["wall_s"] = time.perf_counter() - t0
         rates = "  ".join(f"{k} {out[name][k]:.2f}" for k in RATES)

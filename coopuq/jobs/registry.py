@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from coopuq.jobs import episodes, policy, predict
+from coopuq.jobs import episodes, navigate, paper, policy, predict
 from coopuq.rl.config import PolicyConfig
 
 
@@ -28,6 +28,13 @@ class Job:
 JOBS: dict[str, Job] = {
     job.name: job
     for job in (
+        Job(
+            "paper",
+            node="paper",
+            schema=paper.PaperConfig,
+            run=paper.run,
+            summary="the whole pipeline of one fusion mode: Table I, policies, Table II",
+        ),
         Job(
             "predict",
             node="fusion",
@@ -48,6 +55,13 @@ JOBS: dict[str, Job] = {
             schema=PolicyConfig,
             run=policy.run,
             summary="train a Table II policy (MAPPO or MAPPO-Lagrangian), predictor in the loop",
+        ),
+        Job(
+            "navigate",
+            node="navigate",
+            schema=navigate.NavigateConfig,
+            run=navigate.run,
+            summary="evaluate a Table II method (or NavMesh, ORCA) in and out of distribution",
         ),
     )
 }

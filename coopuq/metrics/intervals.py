@@ -29,7 +29,10 @@ def wilson_interval(count: int, n: int, z: float = Z95) -> tuple[float, float]:
     centre = p + z2 / (2 * n)
     half = z * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
     scale = 1 + z2 / n
-    return (max(0.0, (centre - half) / scale), min(1.0, (centre + half) / scale))
+    # the bounds are exactly 0 at count 0 and 1 at count n; rounding must not move them past p̂
+    lo = 0.0 if count == 0 else min(p, (centre - half) / scale)
+    hi = 1.0 if count == n else max(p, (centre + half) / scale)
+    return (lo, hi)
 
 
 def spread(values) -> dict:

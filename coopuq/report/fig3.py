@@ -97,6 +97,7 @@ def fig3_figure(table: list[dict]):
                 bar = _bar(r, s, metric)
                 if bar is not None:
                     rate, below, above = bar
+                    below, above = max(below, 0.0), max(above, 0.0)  # rounding at 0 and 1
                     ax.bar(x + offsets[s], rate, BAR_WIDTH, color=SCENARIO_COLORS[s])
                     ax.errorbar(
                         x + offsets[s], rate, yerr=[[below], [above]], fmt="none",

@@ -21,6 +21,7 @@ from coopuq.rl.observations import ObservationConfig
 ALGORITHMS = ("mappo", "mappo_lag")
 OBSERVATIONS = ("perception", "prediction", "uncertainty")
 LOGGERS = ("csv", "wandb")
+BASELINE_METHODS = ("navmesh", "orca")  # policy=navmesh|orca: planners, evaluated as they are
 
 
 @dataclass(frozen=True)
@@ -114,7 +115,12 @@ class PolicyConfig:
 
     @property
     def uses_predictor(self) -> bool:
-        return self.obs != "perception"
+        return self.obs != "perception" and not self.is_baseline
+
+    @property
+    def is_baseline(self) -> bool:
+        """A planner evaluated as is (job=navigate), with nothing to train."""
+        return self.method in BASELINE_METHODS
 
 
 @dataclass(frozen=True)

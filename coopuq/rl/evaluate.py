@@ -1,16 +1,20 @@
-"""A policy's success on fresh episodes: SR, CR (obstacle, NPC, robot) and TR per robot.
+"""A trained policy on fresh episodes: whole trajectories, batched over environments.
 
-`evaluate_policy` runs `episodes` episodes of a world (the `test` scenario by default in the
-job) with the deterministic (mean) action, in E environments seeded from `seed` (keep it apart
-from the training seeds: training uses SeedSequence([rl.seed, iteration])). Each environment
-contributes its first ceil(episodes / E) episodes, so the set of episodes depends only on
-(seed, E, episodes). Table II's full evaluation (NT, PL, AA, 3 seeds, OOD worlds) is the
-navigation job's; this is the learning check of policy training.
+`policy_episodes` runs the episodes k = 0 … N − 1 of a world with the deterministic (mean)
+action, episode k reset with `evaluation_seed(seed, k)` whatever the policy (the navigation
+job resets its baselines' episodes with the same seeds, so every method meets the same
+situations), spread over E lockstep environments (env e runs the episodes k ≡ e mod E) with
+one batched actor and predictor forward per step. Each episode comes back as an `EpisodeRecord`
+(coopuq.sim.episode), the record the baselines' `run_episode` gives, so one set of metrics
+scores every method. Keep `seed` apart from the training seeds (training resets envs from
+SeedSequence([rl.seed, e]) generators; the default evaluation seed is 10,000).
+
+`evaluate_policy` is job=policy's learning check on those episodes: SR, CR, TR.
 """
 
 from __future__ import annotations
 
-import math
+from collections.abc import Callable
 
 import numpy as np
 import torch
@@ -18,8 +22,10 @@ import torch
 from coopuq.models.cooperative import CooperativePredictor
 from coopuq.models.policy import Actor
 from coopuq.rl.observations import PolicyObservations
+from coopuq.rl.step_batch import StepBatch
 from coopuq.rl.train import flat
-from coopuq.rl.vector_env import VectorEnv
+from coopuq.rl.vector_env import VectorEnv, env_seed
+from coopuq.sim.episode import EpisodeRecord
 from coopuq.sim.events import (
     COLLISION_HUMAN,
     COLLISION_OBSTACLE,
@@ -39,6 +45,113 @@ RATES = {
 }
 
 
+def evaluation_seed(seed: int, episode: int) -> int:
+    """The reset seed of evaluation episode `episode` (32 bits of SeedSequence([seed, k]))."""
+    return env_seed(seed, episode)
+
+
+class _Trace:
+    """One env's episode in the making: the rows an EpisodeRecord holds."""
+
+    def __init__(self, index: int, agents: list[str], dt: float):
+        self.index, self.agents, self.dt = index, agents, dt
+        self.poses, self.velocities, self.active, self.clearance = [], [], [], []
+        self.events: dict[str, str] = {}
+        self.end_step: dict[str, int] = {}
+        self.returns = dict.fromkeys(agents, 0.0)
+        self.log: list[tuple[float, str, str]] = []
+
+    def add(self, batch: StepBatch, e: int, acted: np.ndarray | None) -> None:
+        """The state after a reset (acted None) or after a step of env e."""
+        heading = batch.poses[e, :, 2]
+        c, s = np.cos(heading), np.sin(heading)
+        v = batch.velocity[e].astype(np.float64)
+        world_v = np.stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1]], -1)
+        pose = np.concatenate([batch.position[e], heading[:, None]], -1)
+        steps = len(self.poses)
+        if acted is not None:
+            ended = acted & (batch.terminated[e] | batch.truncated[e])
+            for r in np.flatnonzero(acted):
+                self.returns[self.agents[r]] += float(batch.rewards[e, r])
+            for r in np.flatnonzero(ended):
+                name = EVENTS[int(batch.events[e, r])]
+                self.events[self.agents[r]] = name
+                self.end_step[self.agents[r]] = steps
+                self.log.append((round(steps * self.dt, 10), self.agents[r], name))
+        self.poses.append(pose)
+        self.velocities.append(world_v)
+        self.active.append(batch.active[e].copy())
+        self.clearance.append(batch.clearance[e].astype(np.float64))
+
+    def record(self) -> EpisodeRecord:
+        return EpisodeRecord(
+            list(self.agents),
+            self.dt,
+            np.array(self.poses),
+            np.array(self.velocities),
+            np.array(self.active),
+            self.events,
+            self.end_step,
+            self.returns,
+            np.array(self.clearance),
+            self.log,
+        )
+
+
+def policy_episodes(
+    actor: Actor,
+    setup,
+    predictor: CooperativePredictor | None,
+    env: EnvConfig,
+    episodes: int,
+    seed: int = 10_000,
+    num_envs: int = 10,
+    workers: int = 0,
+    on_episode: Callable[[EpisodeRecord], None] | None = None,
+) -> list[EpisodeRecord]:
+    """The `episodes` evaluation episodes of `env` with `actor` (see module docstring), in
+    episode order; `on_episode` is called as each one ends (a progress bar)."""
+    num_envs = max(1, min(num_envs, episodes))
+    queues = [
+        [evaluation_seed(seed, k) for k in range(e, episodes, num_envs)] for e in range(num_envs)
+    ]
+    todo = [list(range(e, episodes, num_envs)) for e in range(num_envs)]
+    r_n, agents = env.num_robots, [f"robot_{i}" for i in range(env.num_robots)]
+    venv = VectorEnv(env, num_envs, seed=seed, workers=workers, episode_seeds=queues)
+    observer = PolicyObservations(
+        setup.observation, env, num_envs, setup.fusion, predictor, seed=seed
+    )
+    done: dict[int, EpisodeRecord] = {}
+    traces: list[_Trace | None] = [None] * num_envs
+    try:
+        batch = venv.reset()
+        hidden = actor.initial_hidden(num_envs * r_n)
+        while len(done) < episodes:
+            for e in np.flatnonzero(batch.episode_start[:, 0]):
+                traces[e] = _Trace(todo[e].pop(0), agents, env.dt) if todo[e] else None
+                if traces[e] is not None:
+                    traces[e].add(batch, e, None)
+            observer.push(batch)
+            x = flat(observer.build())
+            starts = torch.as_tensor(batch.episode_start.reshape(-1))
+            with torch.no_grad():
+                action, _, hidden = actor.act(x, hidden, starts, deterministic=True)
+            acted = batch.active
+            batch = venv.step(action.reshape(num_envs, r_n, -1).numpy())
+            for e, trace in enumerate(traces):
+                if trace is None or batch.episode_start[e, 0]:
+                    continue
+                trace.add(batch, e, acted[e])
+                if batch.env_done[e]:
+                    done[trace.index] = trace.record()
+                    traces[e] = None
+                    if on_episode is not None:
+                        on_episode(done[trace.index])
+    finally:
+        venv.close()
+    return [done[k] for k in range(episodes)]
+
+
 def evaluate_policy(
     actor: Actor,
     setup,
@@ -48,37 +161,9 @@ def evaluate_policy(
     seed: int = 10_000,
     num_envs: int = 10,
 ) -> dict:
-    """Rates over every robot of `episodes` episodes (see module docstring)."""
-    num_envs = min(num_envs, episodes)
-    per_env = math.ceil(episodes / num_envs)
-    r_n = env.num_robots
-    venv = VectorEnv(env, num_envs, seed=seed)
-    observer = PolicyObservations(
-        setup.observation, env, num_envs, setup.fusion, predictor, seed=seed
-    )
-    finished = np.zeros(num_envs, np.int64)  # episodes each env has completed
-    events: list[int] = []
-    try:
-        batch = venv.reset()
-        observer.push(batch)
-        obs = observer.build()
-        hidden = actor.initial_hidden(num_envs * r_n)
-        while (finished < per_env).any():
-            x = flat(obs)
-            starts = torch.as_tensor(batch.episode_start.reshape(-1))
-            with torch.no_grad():
-                action, _, hidden = actor.act(x, hidden, starts, deterministic=True)
-            acted = batch.active
-            batch = venv.step(action.reshape(num_envs, r_n, -1).numpy())
-            observer.push(batch)
-            obs = observer.build()
-            ended = acted & (batch.terminated | batch.truncated)
-            counting = finished < per_env
-            for e, r in zip(*np.nonzero(ended & counting[:, None]), strict=True):
-                events.append(int(batch.events[e, r]))
-            finished += batch.env_done & counting
-    finally:
-        venv.close()
-    codes = np.array(events)
-    out = {name: float(np.mean(codes == EVENTS.index(ev))) for name, ev in RATES.items()}
-    return {**out, "episodes": int(per_env * num_envs), "robots": len(events), "seed": seed}
+    """SR, CR_obs, CR_npc, CR_robot and TR over every robot of the `episodes` evaluation
+    episodes (`policy_episodes`)."""
+    records = policy_episodes(actor, setup, predictor, env, episodes, seed, num_envs)
+    events = [ep.events[a] for ep in records for a in ep.agents]
+    out = {name: float(np.mean([e == ev for e in events])) for name, ev in RATES.items()}
+    return {**out, "episodes": len(records), "robots": len(events), "seed": seed}

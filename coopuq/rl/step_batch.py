@@ -41,7 +41,9 @@ class StepBatch:
     rewards (E, R) f64, terminated, truncated (E, R) bool and events (E, R) int8 (index into
     `coopuq.sim.events.EVENTS`, −1 none) of the transition that led here (zero on a reset);
     episode_start (E, R): this observation is the first of an episode; env_done (E,): every
-    robot of the env is done, so the next `step()` resets it.
+    robot of the env is done, so the next `step()` resets it. For evaluation, never masked:
+    position (E, R, 2) f64 world position (a robot removed at its event stays where it
+    ended) and clearance (E, R) f32 m to the nearest pedestrian (`World.pedestrian_clearance`).
     """
 
     scans: np.ndarray
@@ -58,6 +60,8 @@ class StepBatch:
     events: np.ndarray
     episode_start: np.ndarray
     env_done: np.ndarray
+    position: np.ndarray
+    clearance: np.ndarray
 
     @property
     def num_envs(self) -> int:
@@ -128,6 +132,7 @@ class BlockRecorder:
         self.world_velocity = np.zeros((n, r, 2), np.float64)
         self.world_goal = np.zeros((n, r, 2), np.float64)
         self.observed = np.zeros((n, r), bool)
+        self.clearance = np.zeros((n, r), np.float32)
         self.rewards = np.zeros((n, r), np.float64)
         self.terminated = np.zeros((n, r), bool)
         self.truncated = np.zeros((n, r), bool)
@@ -142,6 +147,7 @@ class BlockRecorder:
         self.world_velocity[j] = world.robot_vel
         self.world_goal[j] = world.robot_goal
         self.observed[j] = observed
+        self.clearance[j] = world.pedestrian_clearance()
 
     def record_reset(self, j: int, world) -> None:
         self.record_world(j, world, np.ones(self.observed.shape[1], bool))
@@ -190,4 +196,6 @@ class BlockRecorder:
             events=self.events.copy(),
             episode_start=self.episode_start.copy(),
             env_done=self.env_done.copy(),
+            position=self.poses[..., :2].copy(),
+            clearance=self.clearance.copy(),
         )

@@ -10,6 +10,10 @@ transitions depend on (config, seed, E) alone, not on the number of workers. Wit
 each of W processes (the spawn context) owns a contiguous block of envs and talks over a Pipe;
 the arrays of a `StepBatch` (coopuq.rl.step_batch) are what travels.
 
+`episode_seeds` (one list per env) fixes the reset seeds of each env's next episodes, in
+order, so that evaluation runs the same episodes for every policy (coopuq.rl.evaluate); once
+an env's list is used up it resets from its own generator again.
+
 Next-step auto-reset: an env whose robots are all done (`env_done` True in the batch returned)
 is reset by the next `step()` instead of stepped, its actions ignored; that batch has
 `episode_start` True for its robots. Actions of robots that are not active are ignored too.
@@ -56,10 +60,19 @@ class EnvBlock:
     """Envs first … first + count − 1 of a VectorEnv, stepped one after the other (what one
     worker, or the VectorEnv itself with workers=0, owns)."""
 
-    def __init__(self, config: EnvConfig, seed: int, first: int, count: int):
+    def __init__(
+        self,
+        config: EnvConfig,
+        seed: int,
+        first: int,
+        count: int,
+        episode_seeds: list[list[int]] | None = None,
+    ):
         self.config = config
         seeds = [env_seed(seed, e) for e in range(first, first + count)]
         self.envs = [ArrayEnv(config, seed=s) for s in seeds]
+        # per env, the reset seeds of its next episodes (consumed in order), then its generator
+        self.episode_seeds = [list(q) for q in episode_seeds] if episode_seeds else None
         self.recorder = BlockRecorder(count, config.num_robots, config.num_beams)
         self.needs_reset = np.ones(count, bool)
 
@@ -68,18 +81,21 @@ class EnvBlock:
         self.needs_reset = batch.env_done.copy()
         return batch
 
+    def _reset(self, j: int) -> None:
+        queue = self.episode_seeds[j] if self.episode_seeds else None
+        self.envs[j].reset(seed=queue.pop(0) if queue else None)
+        self.recorder.record_reset(j, self.envs[j].world)
+
     def reset(self) -> StepBatch:
-        for j, env in enumerate(self.envs):
-            env.reset()
-            self.recorder.record_reset(j, env.world)
+        for j in range(len(self.envs)):
+            self._reset(j)
         return self._batch()
 
     def step(self, actions: np.ndarray) -> StepBatch:
         """actions (count, R, 2); rows of robots that are not running are not read."""
         for j, env in enumerate(self.envs):
             if self.needs_reset[j]:
-                env.reset()
-                self.recorder.record_reset(j, env.world)
+                self._reset(j)
                 continue
             names = env.possible_agents
             acts = {a: actions[j, names.index(a)] for a in env.agents}
@@ -87,13 +103,13 @@ class EnvBlock:
         return self._batch()
 
 
-def _serve(conn, config: EnvConfig, seed: int, first: int, count: int) -> None:
+def _serve(conn, config: EnvConfig, seed: int, first: int, count: int, episode_seeds) -> None:
     """A worker's loop: ("reset", None) / ("step", actions) → ("ok", StepBatch); ("close", None)
     ends it. An exception is sent back as ("error", text) and ends it too."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
     code = 0
     try:
-        block = EnvBlock(config, seed, first, count)
+        block = EnvBlock(config, seed, first, count, episode_seeds)
         while True:
             command, data = conn.recv()
             if command == "close":
@@ -130,8 +146,19 @@ def _check_args(config, num_envs, seed, workers) -> None:
 class VectorEnv:
     """E environments in lockstep (see module docstring). Close it (or use `with`)."""
 
-    def __init__(self, env_config: EnvConfig, num_envs: int, seed: int, workers: int = 0):
+    def __init__(
+        self,
+        env_config: EnvConfig,
+        num_envs: int,
+        seed: int,
+        workers: int = 0,
+        episode_seeds: list[list[int]] | None = None,
+    ):
         _check_args(env_config, num_envs, seed, workers)
+        if episode_seeds is not None and len(episode_seeds) != num_envs:
+            raise ValueError(
+                f"episode_seeds must hold one list per env ({num_envs}), got {len(episode_seeds)}"
+            )
         self.config, self.seed, self.workers = env_config, int(seed), int(workers)
         self.num_envs, self.num_robots = int(num_envs), env_config.num_robots
         self.beam_angles = beam_angles(env_config.num_beams)
@@ -143,7 +170,7 @@ class VectorEnv:
             (int(b[0]), len(b)) for b in np.array_split(np.arange(num_envs), max(workers, 1))
         ]
         if workers == 0:
-            self._local = EnvBlock(env_config, self.seed, 0, self.num_envs)
+            self._local = EnvBlock(env_config, self.seed, 0, self.num_envs, episode_seeds)
             return
         ctx = mp.get_context("spawn")
         try:
@@ -151,7 +178,14 @@ class VectorEnv:
                 parent, child = ctx.Pipe()
                 proc = ctx.Process(
                     target=_serve,
-                    args=(child, env_config, self.seed, first, count),
+                    args=(
+                        child,
+                        env_config,
+                        self.seed,
+                        first,
+                        count,
+                        episode_seeds[first : first + count] if episode_seeds else None,
+                    ),
                     name=f"coopuq-env-{first}-{first + count - 1}",
                     daemon=True,
                 )

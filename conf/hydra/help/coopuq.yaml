@@ -13,6 +13,8 @@ footer: |-
     coopuq job=episodes scenario=dense_crowd              NavMesh episodes in a dense crowd
     coopuq job=policy fusion=early policy=coopuq          train CoopUQ's policy (MAPPO-Lagrangian)
     coopuq job=policy fusion=none policy=perception       the perception-only policy (MAPPO)
+    coopuq job=navigate fusion=early policy=coopuq        Table II's evaluation, test + OOD worlds
+    coopuq job=navigate policy=navmesh                    the NavMesh baseline (policy=orca: ORCA)
     coopuq scale=smoke train.max_steps=10 train.lr=0.1    any option, from the command line
     coopuq --cfg job [overrides]     the composed config: every key you can override
     coopuq --hydra-help              Hydra's own options (launchers, sweepers, logging)
@@ -35,6 +37,10 @@ template: |-
     policy     train one Table II method's policy with the predictor in the loop (cached,
                resumable after a kill): progress.csv, learning_curves.png, metrics.json;
                options under policy.*, algo.*, net.*, cost.* (eq. 12) and rl.*
+    navigate   evaluate one Table II method (training it first if it is not cached), NavMesh
+               or ORCA on the test world and the three OOD worlds, the same episodes for
+               every method: SR, CR, TR, NT, PL, AA, ITR, SD with intervals -> metrics.json;
+               options under navigate.* (scenarios, episodes, seed, delay, personal_space)
 
   Main config groups (GROUP=OPTION):
     scale      a preset of sizes for every group: smoke (seconds), demo (default, minutes), cpu, paper
@@ -45,7 +51,8 @@ template: |-
     predictor  the SOGMP++ widths: smoke, demo, paper (set by scale)
     train      the predictor's training (train.max_steps=, train.lr=, ...)
     eval       the evaluation (eval.windows=, eval.seeds=[0,1,2], ...)
-    policy     job=policy: the Table II method: perception, prediction, cmarl_uncertainty, coopuq
+    policy     job=policy/navigate: the Table II method: perception, prediction,
+               cmarl_uncertainty, coopuq; job=navigate also navmesh, orca (baselines)
     algo       job=policy: mappo, mappo_lag (each policy picks its own; algo= overrides)
     net        job=policy: the policy network's widths: smoke, demo, paper (set by scale)
   Every option is typed and can be overridden (KEY=VALUE); `coopuq --cfg job` lists them.

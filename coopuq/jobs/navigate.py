@@ -1,0 +1,207 @@
+"""job=navigate: Table II's evaluation of one method (§V-B), in and out of distribution.
+
+    coopuq job=navigate policy=coopuq fusion=early        # trains the policy first if needed
+    coopuq job=navigate policy=navmesh                    # a baseline (also policy=orca)
+    coopuq job=navigate policy=coopuq navigate.scenarios=[rushing] navigate.delay=2
+
+Per scenario (`navigate.scenarios`: the test world and the three OOD worlds by default) it runs
+`navigate.episodes` episodes, episode k reset with `evaluation_seed(navigate.seed, k)` for
+every method, so all methods meet the same situations. A trained policy (the policy job's
+cached artifact, trained or resumed here when missing; the training seed is `rl.seed`) acts
+with its mean action in `navigate.num_envs` lockstep envs with one batched forward per step
+(coopuq.rl.evaluate); a baseline (NavMesh; ORCA, privileged) runs the same episodes one by
+one. Every robot's outcome and trajectory becomes Table II's metrics with their spread and
+Wilson intervals (coopuq.metrics.navigation.table2_metrics), written to metrics.json
+(the schema: docs/navigate_metrics.md); a sweep's report merges the seeds into Table II.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from coopuq import checks
+from coopuq.io import write_json_atomic
+from coopuq.metrics.navigation import robot_outcomes, table2_metrics
+from coopuq.metrics.social import PERSONAL_SPACE
+from coopuq.rl.evaluate import evaluation_seed, policy_episodes
+from coopuq.sim.env import CoopNavEnv
+from coopuq.sim.episode import EpisodeRecord, run_episode
+from coopuq.sim.events import GOAL
+from coopuq.sim.scenarios import load_scenario, scenario_names
+
+if TYPE_CHECKING:
+    from coopuq.jobs.config import RunConfig
+
+SCENARIOS = ("test", "unseen_layouts", "dense_crowd", "rushing")
+PRIVILEGED = ("orca",)
+SHOWN = ("SR", "CR_obs", "CR_npc", "CR_robot", "TR", "NT", "PL", "AA", "ITR", "SD")
+
+
+@dataclass(frozen=True)
+class NavigateConfig:
+    """job=navigate's options (node `navigate`); the method is `policy`, its cooperation
+    `fusion.mode`, its training seed `rl.seed`."""
+
+    scenarios: tuple[str, ...] = SCENARIOS
+    episodes: int = 100  # per scenario (the paper: 1,000 per seed)
+    seed: int = 10_000  # evaluation episodes; keep it apart from the training seeds
+    num_envs: int = 10  # lockstep envs of a learned policy's batched forward
+    personal_space: float = PERSONAL_SPACE  # m of clearance: an intrusion (ITR, SD)
+    delay: int | None = None  # message delay at evaluation, steps (None: as trained)
+    max_steps: int | None = None  # episode length, steps (None: each scenario's own, 40 s)
+
+    def __post_init__(self):
+        checks.tuples_from_lists(self)
+        if not isinstance(self.scenarios, tuple) or not self.scenarios:
+            raise ValueError(f"navigate.scenarios must be a non-empty list, got {self.scenarios!r}")
+        known = scenario_names()
+        for name in self.scenarios:
+            if name not in known:
+                raise ValueError(f"navigate.scenarios: unknown scenario {name!r}; known: {known}")
+        if len(set(self.scenarios)) != len(self.scenarios):
+            raise ValueError(f"navigate.scenarios lists a scenario twice: {self.scenarios}")
+        checks.integer("navigate.episodes", self.episodes, minimum=1)
+        checks.integer("navigate.seed", self.seed, minimum=0)
+        checks.integer("navigate.num_envs", self.num_envs, minimum=1)
+        checks.number("navigate.personal_space", self.personal_space, minimum=0.0)
+        if self.delay is not None:
+            checks.integer("navigate.delay", self.delay, minimum=0)
+        if self.max_steps is not None:
+            checks.integer("navigate.max_steps", self.max_steps, minimum=1)
+
+
+def _baseline(method: str, seed: int):
+    from coopuq.jobs.episodes import POLICIES
+
+    return POLICIES[method](rng=np.random.default_rng(seed))
+
+
+def baseline_episodes(method: str, env_cfg, options: NavigateConfig, on_episode) -> list:
+    env = CoopNavEnv(env_cfg)
+    policy = _baseline(method, options.seed)
+    out = []
+    for k in range(options.episodes):
+        seed = evaluation_seed(options.seed, k)
+        out.append(run_episode(env, policy, seed=seed, reset_policy=policy.reset))
+        on_episode(out[-1])
+    return out
+
+
+def _with_delay(setup, delay: int | None):
+    """The policy's setup with the evaluation's message delay (the weights are unchanged)."""
+    if delay is None:
+        return setup
+    return dataclasses.replace(
+        setup,
+        window=dataclasses.replace(setup.window, delay=delay),
+        observation=dataclasses.replace(setup.observation, delay=delay),
+    )
+
+
+class _Progress:
+    """A tqdm bar over a scenario's episodes with the success rate so far."""
+
+    def __init__(self, total: int, desc: str):
+        self.bar = tqdm(total=total, desc=desc, unit="ep", dynamic_ncols=True)
+        self.goals = self.robots = 0
+
+    def __call__(self, ep: EpisodeRecord) -> None:
+        self.goals += sum(ep.events[a] == GOAL for a in ep.agents)
+        self.robots += len(ep.agents)
+        self.bar.set_postfix(SR=f"{self.goals / self.robots:.2f}", refresh=False)
+        self.bar.update(1)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def _scenario_result(episodes: list[EpisodeRecord], options, wall_s: float) -> dict:
+    per_robot = [robot_outcomes(ep, options.personal_space) for ep in episodes]
+    return {
+        "episodes": len(episodes),
+        "robots": sum(len(r) for r in per_robot),
+        "wall_s": wall_s,
+        "metrics": table2_metrics(per_robot),
+    }
+
+
+def _format(scenario: str, result: dict) -> str:
+    m = result["metrics"]
+
+    def cell(key):
+        v = m[key]["mean"]
+        return "  n/a" if v is None else f"{v:.2f}"
+
+    shown = "  ".join(f"{k} {cell(k)}" for k in SHOWN)
+    lo, hi = m["SR"]["ci95"]
+    return f"{scenario:15s} {shown}  (SR 95% [{lo:.2f}, {hi:.2f}], {result['episodes']} ep)"
+
+
+def run(cfg: RunConfig) -> dict:
+    """Evaluate `cfg.policy` on every scenario; writes metrics.json into cfg.out_dir."""
+    torch.set_num_threads(cfg.threads)
+    options, method = cfg.navigate, cfg.policy.method
+    out = Path(cfg.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    trained = None
+    if not cfg.policy.is_baseline:
+        from coopuq.jobs.policy import prepare
+
+        trained = prepare(cfg)
+        actor = trained.actor(cfg.rl.seed)
+        setup = _with_delay(trained.setup, options.delay)
+    fusion = "none" if trained is None else trained.setup.fusion
+    results = {}
+    for name in options.scenarios:
+        lengths = {} if options.max_steps is None else {"max_steps": options.max_steps}
+        env_cfg = load_scenario(name, **lengths)
+        progress = _Progress(options.episodes, f"{method} {fusion} {name}")
+        start = time.perf_counter()
+        try:
+            if trained is None:
+                episodes = baseline_episodes(method, env_cfg, options, progress)
+            else:
+                episodes = policy_episodes(
+                    actor,
+                    setup,
+                    trained.predictor,
+                    env_cfg,
+                    options.episodes,
+                    options.seed,
+                    options.num_envs,
+                    on_episode=progress,
+                )
+        finally:
+            progress.close()
+        results[name] = _scenario_result(episodes, options, time.perf_counter() - start)
+        print(_format(name, results[name]))
+    metrics = {
+        "job": "navigate",
+        "method": method,
+        "fusion": fusion,
+        "seed": 0 if trained is None else cfg.rl.seed,
+        "eval_seed": options.seed,
+        "episodes": options.episodes,
+        "deterministic": True,
+        "privileged": method in PRIVILEGED,
+        "scale": cfg.scale,
+        "personal_space": options.personal_space,
+        "delay": options.delay,
+        "max_steps": options.max_steps,
+        "policy": None if trained is None else str(trained.directory / "policy.pt"),
+        "trained_now": bool(trained and trained.trained_now),
+        "scenarios": results,
+        "elapsed_s": time.perf_counter() - t0,
+    }
+    write_json_atomic(out / "metrics.json", checks.json_ready(metrics), owner="navigate")
+    print(f"metrics  {out / 'metrics.json'}")
+    return metrics
