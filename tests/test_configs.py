@@ -176,7 +176,9 @@ def test_a_dataset_build_composes_its_config_without_torch(tmp_path):
 
 
 def test_the_registry_names_the_known_jobs_for_an_unknown_one():
-    with pytest.raises(ValueError, match="unknown job 'dance'; known jobs: predict, episodes"):
+    with pytest.raises(
+        ValueError, match="unknown job 'dance'; known jobs: paper, predict, episodes"
+    ):
         job_named("dance")
     with pytest.raises(ValueError, match="unknown job 'dance'; known jobs"):
         RunConfig(job="dance")

@@ -65,12 +65,12 @@ def assert_refused(code: int, err: str, needle: str, tmp_path: Path) -> None:
         (["job=episodes", "episodes.render.episodes=-2"], "episodes.render.episodes must be a"),
         (["job=episodes", "scenario.num_pedestrians=[10,5]"], "num_pedestrians must be a range"),
         (["job=episodes", "episodes.policy=teleport"], "unknown policy 'teleport'"),
-        (["job=episodes", "policy=navmesh"], "Could not find 'policy/navmesh'; choose one of:"),
+        (["job=episodes", "policy=astar"], "Could not find 'policy/astar'; choose one of:"),
         (["+train.bogus=1"], "unknown option train.bogus; train takes: accelerator, batch_size"),
         (["scale.train.max_steps=3"], "scale is one value with no options below it (scale=NAME"),
         (["fusion=early", "fusion.aggregates=[max]"], "fusion=early supports aggregate in"),
         (["predictor=huge"], "Could not find 'predictor/huge'; choose one of: demo, paper, smoke"),
-        (["job=dance"], "unknown job 'dance'; known jobs: predict, episodes"),
+        (["job=dance"], "unknown job 'dance'; known jobs: paper, predict, episodes"),
     ],
 )
 def test_bad_job_values_are_refused_before_anything_runs(

@@ -148,7 +148,9 @@ def test_nan_loss_stops_training_with_a_message(tiny_data, tmp_path, monkeypatch
 
 
 @pytest.mark.slow
-def test_smoke_sweep_writes_table1(tmp_path):
+def test_smoke_sweep_runs_the_whole_paper(tmp_path):
+    """`-m fusion=early,late,none` (make demo) at smoke scale: Table I, the policies of each
+    mode trained and evaluated, NavMesh, Table II and Fig. 3 (about 4 minutes)."""
     sweep = tmp_path / "sweep"
     r = subprocess.run(
         [
@@ -161,12 +163,22 @@ def test_smoke_sweep_writes_table1(tmp_path):
             f"cache_dir={tmp_path / 'cache'}",
             f"hydra.sweep.dir={sweep}",
             "train.progress=false",
+            "threads=1",
         ],
         capture_output=True,
         text=True,
         timeout=1800,
     )
     assert r.returncode == 0, r.stderr[-3000:]
+    table2 = (sweep / "table2.md").read_text()
+    rows = [ln for ln in table2.splitlines() if ln.startswith("| ") and "---" not in ln][1:]
+    assert [r.split(" | ")[0].strip("| ") for r in rows] == [
+        "NavMesh",
+        "CMARL with uncertainty",
+        "CMARL with uncertainty fusion",
+        "CMARL with uncertainty fusion (CoopUQ)",
+    ]
+    assert (sweep / "fig3.png").stat().st_size > 10_000
     md = (sweep / "table1.md").read_text()
     for name in (
         "SOGMP++",
@@ -178,7 +190,9 @@ def test_smoke_sweep_writes_table1(tmp_path):
         assert name in md
     assert (sweep / "table1.csv").is_file() and (sweep / "table1.tex").is_file()
     assert (sweep / "fig4.png").stat().st_size > 10_000
-    jobs = [json.loads(p.read_text()) for p in sweep.rglob("metrics.json")]
+    every = [json.loads(p.read_text()) for p in sweep.rglob("metrics.json")]
+    assert sorted(j["job"] for j in every).count("navigate") == 4
+    jobs = [j for j in every if j["job"] == "predict"]
     assert {j["fusion"] for j in jobs} == {"early", "late", "none"}
     # none and late share one trained checkpoint; one dataset for all
     assert len({j["dataset"] for j in jobs}) == 1

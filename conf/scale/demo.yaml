@@ -14,4 +14,6 @@ scenario: {max_steps: 400}                 # job=episodes: 40 s episodes
 episodes: {count: 20, render: {size: 480}}
 rl: {num_envs: 8, rollout: 100, total_env_steps: 48000, checkpoint_every: 10}
 navigate: {episodes: 100, num_envs: 10}  # per scenario and training seed
-paper: {policy_env_steps: 4000, episodes: 10}   # make demo: a pipeline check in < 1 h, not a result
+# make demo: the policies half is a check of the pipeline in about half an hour, not a result
+# (the cpu and paper presets train and evaluate at their sizes)
+paper: {policy_env_steps: 2400, episodes: 5, max_steps: 200, policy_decoder: direct}

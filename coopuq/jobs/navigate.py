@@ -18,6 +18,8 @@ Wilson intervals (coopuq.metrics.navigation.table2_metrics), written to metrics.
 from __future__ import annotations
 
 import dataclasses
+import io
+import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,7 +33,7 @@ from coopuq import checks
 from coopuq.io import write_json_atomic
 from coopuq.metrics.navigation import robot_outcomes, table2_metrics
 from coopuq.metrics.social import PERSONAL_SPACE
-from coopuq.rl.evaluate import evaluation_seed, policy_episodes
+from coopuq.rl.evaluate import evaluation_seed, policy_episodes, record_episode
 from coopuq.sim.env import CoopNavEnv
 from coopuq.sim.episode import EpisodeRecord, run_episode
 from coopuq.sim.events import GOAL
@@ -57,6 +59,8 @@ class NavigateConfig:
     personal_space: float = PERSONAL_SPACE  # m of clearance: an intrusion (ITR, SD)
     delay: int | None = None  # message delay at evaluation, steps (None: as trained)
     max_steps: int | None = None  # episode length, steps (None: each scenario's own, 40 s)
+    record: bool = True  # keep episode 0 of the first scenario for Fig. 5 (fig5_episode.*)
+    workers: int = 0  # env worker processes of a learned policy's lockstep envs (0: in process)
 
     def __post_init__(self):
         checks.tuples_from_lists(self)
@@ -76,6 +80,13 @@ class NavigateConfig:
             checks.integer("navigate.delay", self.delay, minimum=0)
         if self.max_steps is not None:
             checks.integer("navigate.max_steps", self.max_steps, minimum=1)
+        checks.flag("navigate.record", self.record)
+        checks.integer("navigate.workers", self.workers, minimum=0)
+        if self.workers > self.num_envs:
+            raise ValueError(
+                f"navigate.workers ({self.workers}) must not exceed navigate.num_envs "
+                f"({self.num_envs})"
+            )
 
 
 def _baseline(method: str, seed: int):
@@ -93,6 +104,49 @@ def baseline_episodes(method: str, env_cfg, options: NavigateConfig, on_episode)
         out.append(run_episode(env, policy, seed=seed, reset_policy=policy.reset))
         on_episode(out[-1])
     return out
+
+
+def _plain(value):
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def write_recording(out: Path, states: list[dict], forecast, uncertainty, meta: dict) -> None:
+    """Fig. 5's frames of one episode as plain data: fig5_episode.json (the world snapshots
+    without their LiDAR, and `meta`) and, with maps, fig5_maps.npz (forecast, uncertainty)."""
+    from coopuq.io import write_bytes_atomic, write_text_atomic
+
+    snapshots = [{k: _plain(v) for k, v in st.items() if k != "lidar"} for st in states]
+    text = json.dumps(checks.json_ready({**meta, "states": snapshots}))
+    write_text_atomic(out / "fig5_episode.json", text)
+    if forecast is not None:
+        buffer = io.BytesIO()
+        np.savez_compressed(buffer, forecast=forecast, uncertainty=uncertainty)
+        write_bytes_atomic(out / "fig5_maps.npz", buffer.getvalue())
+
+
+def _record(cfg, trained, actor, setup, env_cfg, out: Path) -> None:
+    options = cfg.navigate
+    meta = {"method": cfg.policy.method, "episode": 0, "seed": options.seed}
+    if trained is None:
+        env = CoopNavEnv(env_cfg)
+        policy = _baseline(cfg.policy.method, options.seed)
+        ep = run_episode(
+            env, policy, seed=evaluation_seed(options.seed, 0), record_states=True,
+            reset_policy=policy.reset,
+        )  # fmt: skip
+        write_recording(out, ep.states, None, None, meta)
+        return
+    states, forecast, uncertainty = record_episode(
+        actor, setup, trained.predictor, env_cfg, options.seed, episode=0
+    )
+    extent = setup.window.size * setup.window.resolution
+    write_recording(out, states, forecast, uncertainty, {**meta, "grid_extent_m": extent})
 
 
 def _with_delay(setup, delay: int | None):
@@ -145,14 +199,34 @@ def _format(scenario: str, result: dict) -> str:
     return f"{scenario:15s} {shown}  (SR 95% [{lo:.2f}, {hi:.2f}], {result['episodes']} ep)"
 
 
+def not_a_table_ii_row(cfg: RunConfig) -> str | None:
+    """Why this (method, fusion, seed) is no Table II row, or None: a grid over fusion ×
+    method × seed (experiment=table2) holds such points, and they are skipped, not failed."""
+    policy, fusion, seed = cfg.policy, cfg.fusion.mode, cfg.rl.seed
+    if policy.is_baseline and (fusion != "none" or seed != 0):
+        return (
+            f"{policy.method} neither cooperates nor trains: it is evaluated once, with "
+            f"fusion=none and rl.seed=0 (here fusion={fusion}, rl.seed={seed})"
+        )
+    if policy.uncertainty_fusion and fusion not in ("early", "late"):
+        return f"{policy.method} fuses by uncertainty: it needs fusion=early or late"
+    if fusion == "middle":
+        return "fusion=middle is a Table I mode: no policy reads middle-fused forecasts"
+    return None
+
+
 def run(cfg: RunConfig) -> dict:
     """Evaluate `cfg.policy` on every scenario; writes metrics.json into cfg.out_dir."""
+    skip = not_a_table_ii_row(cfg)
+    if skip is not None:
+        print(f"navigate skipped: {skip}")
+        return {"job": "navigate", "skipped": skip}
     torch.set_num_threads(cfg.threads)
     options, method = cfg.navigate, cfg.policy.method
     out = Path(cfg.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    trained = None
+    trained = actor = setup = None
     if not cfg.policy.is_baseline:
         from coopuq.jobs.policy import prepare
 
@@ -178,12 +252,15 @@ def run(cfg: RunConfig) -> dict:
                     options.episodes,
                     options.seed,
                     options.num_envs,
+                    options.workers,
                     on_episode=progress,
                 )
         finally:
             progress.close()
         results[name] = _scenario_result(episodes, options, time.perf_counter() - start)
         print(_format(name, results[name]))
+        if options.record and name == options.scenarios[0]:
+            _record(cfg, trained, actor, setup, env_cfg, out)
     metrics = {
         "job": "navigate",
         "method": method,

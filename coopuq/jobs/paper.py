@@ -9,6 +9,10 @@ evaluation); `navigate-<method>-seed<k>/`: each of `paper.methods` trained (cach
 and evaluated in and out of distribution (coopuq.jobs.navigate); with fusion=none also
 `navigate-<baseline>/` for each of `paper.baselines`. Without cooperation `coopuq` (eq. 10-11
 needs neighbours) is replaced by `cmarl_uncertainty`, the paper's no-cooperation row.
+`paper.policy_decoder=direct` gives the policies a predictor with the authors' one-shot
+decoder (5x cheaper per forecast than Table I's autoregressive default; trained by the predict
+pipeline and cached like it): what lets the demo run predictor-in-the-loop policies on a
+laptop.
 A single run (no -m) writes its own Table I / Table II into its directory.
 """
 
@@ -23,6 +27,7 @@ from typing import TYPE_CHECKING
 from coopuq import checks
 from coopuq.io import write_json_atomic
 from coopuq.jobs.methods import method_config, method_names
+from coopuq.models.sogmp import DECODERS
 
 if TYPE_CHECKING:
     from coopuq.jobs.config import RunConfig
@@ -40,6 +45,9 @@ class PaperConfig:
     seeds: tuple[int, ...] = (0,)  # the policies' training seeds (rl.seed)
     policy_env_steps: int | None = None  # each policy's training budget (None: rl.total_env_steps)
     episodes: int | None = None  # evaluation episodes per scenario (None: navigate.episodes)
+    max_steps: int | None = None  # evaluation episode length (None: navigate.max_steps)
+    # the decoder of the predictor the policies observe (None: predictor.decoder, Table I's)
+    policy_decoder: str | None = None
 
     def __post_init__(self):
         checks.tuples_from_lists(self)
@@ -53,7 +61,9 @@ class PaperConfig:
             raise ValueError("paper.seeds must list at least one training seed")
         for seed in self.seeds:
             checks.integer("paper.seeds", seed, minimum=0)
-        for name in ("policy_env_steps", "episodes"):
+        if self.policy_decoder is not None:
+            checks.choice("paper.policy_decoder", self.policy_decoder, DECODERS)
+        for name in ("policy_env_steps", "episodes", "max_steps"):
             if getattr(self, name) is not None:
                 checks.integer(f"paper.{name}", getattr(self, name), minimum=1)
 
@@ -65,8 +75,12 @@ def stages(cfg: RunConfig) -> list[tuple[str, str, RunConfig]]:
     out, mode, options = Path(cfg.out_dir), cfg.fusion.mode, cfg.paper
     plan = []
     navigate = cfg.navigate
-    if options.episodes is not None:
-        navigate = dataclasses.replace(navigate, episodes=options.episodes)
+    for name in ("episodes", "max_steps"):
+        if getattr(options, name) is not None:
+            navigate = dataclasses.replace(navigate, **{name: getattr(options, name)})
+    predictor = cfg.predictor
+    if options.policy_decoder is not None:
+        predictor = dataclasses.replace(predictor, decoder=options.policy_decoder)
     budget = {}
     if options.policy_env_steps is not None:
         budget = {"total_env_steps": options.policy_env_steps}
@@ -89,7 +103,14 @@ def stages(cfg: RunConfig) -> list[tuple[str, str, RunConfig]]:
             raise ValueError(f"paper.methods: {method} is a baseline; list it in paper.baselines")
         for seed in options.seeds:
             rl = dataclasses.replace(cfg.rl, seed=seed, **budget)
-            add(f"navigate-{method}-seed{seed}", "navigate", policy=policy, algo=algo, rl=rl)
+            add(
+                f"navigate-{method}-seed{seed}",
+                "navigate",
+                policy=policy,
+                algo=algo,
+                rl=rl,
+                predictor=predictor,
+            )
     if mode == "none":
         for name in options.baselines:
             policy, algo = method_config(name, cfg.policy, cfg.algo)

@@ -86,6 +86,10 @@ def _navigation(args: argparse.Namespace) -> None:
 
         fig = write_fig3(args.sweep_dir, skipped=lambda line: None)  # write_table2 said it
         print(f"wrote {fig}" if fig else "no Fig. 3: no navigation job ran a Fig. 3 scenario")
+        from coopuq.report.fig5_sweep import fig5_from_sweep
+
+        fig = fig5_from_sweep(args.sweep_dir)
+        print(f"wrote {fig}" if fig else "no Fig. 5: it needs a no-cooperation and a CoopUQ job")
 
 
 if __name__ == "__main__":

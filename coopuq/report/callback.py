@@ -59,6 +59,14 @@ def report_table2(sweep_dir: Path) -> None:
             print(f"figure   {fig}")
     except (ValueError, OSError) as err:
         print(f"figure   skipped: {err}")
+    try:
+        from coopuq.report.fig5_sweep import fig5_from_sweep
+
+        fig = fig5_from_sweep(sweep_dir)
+        if fig is not None:
+            print(f"figure   {fig}")
+    except (ValueError, OSError, KeyError) as err:
+        print(f"figure   fig5 skipped: {err}")
 
 
 REPORTERS: dict[str, Callable[[Path], None]] = {

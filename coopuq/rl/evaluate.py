@@ -167,3 +167,43 @@ def evaluate_policy(
     events = [ep.events[a] for ep in records for a in ep.agents]
     out = {name: float(np.mean([e == ev for e in events])) for name, ev in RATES.items()}
     return {**out, "episodes": len(records), "robots": len(events), "seed": seed}
+
+
+def record_episode(
+    actor: Actor,
+    setup,
+    predictor: CooperativePredictor | None,
+    env: EnvConfig,
+    seed: int = 10_000,
+    episode: int = 0,
+    ego: int = 0,
+) -> tuple[list[dict], np.ndarray | None, np.ndarray | None]:
+    """Evaluation episode `episode` (the same one `policy_episodes` runs) with every world
+    snapshot (`CoopNavEnv.world_state()`, T + 1) and robot `ego`'s forecast and uncertainty
+    map at the last horizon step as the policy saw them at each snapshot ((T + 1, S, S), zero
+    once the ego has left; None without a predictor): the frames of Fig. 5."""
+    venv = VectorEnv(env, 1, seed=seed, episode_seeds=[[evaluation_seed(seed, episode)]])
+    observer = PolicyObservations(setup.observation, env, 1, setup.fusion, predictor, seed=seed)
+    world = venv._local.envs[0]  # workers=0: the env lives in this process
+    states, forecast, uncertainty = [], [], []
+    try:
+        batch = venv.reset()
+        hidden = actor.initial_hidden(env.num_robots)
+        while True:
+            states.append(world.world_state())
+            observer.push(batch)
+            obs = observer.build()
+            if "pred" in obs:
+                forecast.append(obs["pred"][0, ego, -1].cpu().numpy())
+                uncertainty.append(obs["unc"][0, ego, -1].cpu().numpy())
+            if batch.env_done[0]:
+                break
+            starts = torch.as_tensor(batch.episode_start.reshape(-1))
+            with torch.no_grad():
+                action, _, hidden = actor.act(flat(obs), hidden, starts, deterministic=True)
+            batch = venv.step(action.reshape(1, env.num_robots, -1).numpy())
+    finally:
+        venv.close()
+    if not forecast:
+        return states, None, None
+    return states, np.stack(forecast), np.stack(uncertainty)

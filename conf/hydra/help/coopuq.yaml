@@ -8,8 +8,9 @@ header: |-
   (`python -m coopuq.run` takes the same arguments; -m sweeps comma-separated values)
 footer: |-
   Examples:
-    coopuq -m fusion=early,late,none scale=smoke          the Table I sweep in under a minute
-    coopuq fusion=early fusion.aggregates=[uncertainty]   CoopUQ's predictor
+    coopuq -m fusion=early,late,none scale=smoke          the whole paper in a few minutes
+    coopuq -m job=predict fusion=early,late,none          Table I only
+    coopuq job=predict fusion=early fusion.aggregates=[uncertainty]   CoopUQ's predictor
     coopuq job=episodes scenario=dense_crowd              NavMesh episodes in a dense crowd
     coopuq job=policy fusion=early policy=coopuq          train CoopUQ's policy (MAPPO-Lagrangian)
     coopuq job=policy fusion=none policy=perception       the perception-only policy (MAPPO)
@@ -27,7 +28,11 @@ template: |-
   ${hydra.help.header}
 
   Jobs (job=NAME):
-    predict    (default) Table I for one fusion mode: dataset (cached) -> predictor training
+    paper      (default) the whole pipeline of one fusion mode: Table I's rows (job=predict),
+               the mode's policies trained and evaluated (job=navigate), NavMesh with
+               fusion=none; `-m fusion=early,late,none` writes Table I, Table II and Fig. 3;
+               options under paper.* (methods, baselines, seeds, policy_env_steps, episodes)
+    predict    Table I for one fusion mode: dataset (cached) -> predictor training
                (cached) -> evaluation -> metrics.json; a sweep over fusion writes table1.{md,csv,tex}
     episodes   simulate `scenario` episodes with `episodes.policy`, render the first, print
                every robot's events and the navigation statistics (SR, CR, TR, NT, PL, AA);
