@@ -1,5 +1,5 @@
 # One command sets up and runs the main job, one sets up and runs the tests:
-#   make demo     # venv + install + the Table I sweep at the default (demo) scale (about 30 min)
+#   make demo     # venv + install + the whole paper (Table I, Table II, Fig. 3-5) at the default (demo) scale
 #   make test     # venv + install + the test suite
 #   make episode  # venv + install + simulate and render test-scenario episodes
 # TORCH picks the PyTorch build installed before the project (a CPU build by default);
@@ -52,6 +52,7 @@ bench: setup
 	$(PY) benchmarks/bench_rl_observations.py
 	$(PY) benchmarks/bench_rl.py --threads 1
 	$(PY) benchmarks/bench_rl.py --threads 1 --method coopuq --decoder direct
+	$(PY) benchmarks/bench_navigate.py
 
 bench-calibration: setup  # the NavMesh row and stand-still hit rate per scenario (~25 min)
 	$(PY) benchmarks/bench_calibration.py --factors --factor-episodes 100

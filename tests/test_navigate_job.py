@@ -113,6 +113,13 @@ def test_a_baseline_pipeline_writes_table_ii_and_fig_3(tmp_path):
     assert metrics["job"] == "navigate" and set(metrics["scenarios"]) == {"test", "rushing"}
     sr = metrics["scenarios"]["test"]["metrics"]["SR"]
     assert sr["n"] == 3 and len(sr["per_robot"]) == 3 and sr["ci95"][0] <= sr["mean"]
+    outcomes = metrics["scenarios"]["test"]["per_robot"]
+    assert len(outcomes) == 1 and len(outcomes[0]) == 3
+    with np.load(out / "navigate-navmesh" / "trajectories_test.npz", allow_pickle=False) as z:
+        assert z["poses"].shape[0] == 1 and z["poses"].shape[2:] == (3, 3)
+        assert list(z["end_step"][0]) == [
+            round(r["time"] / 0.1) for r in outcomes[0]
+        ]  # the episode's own record of when each robot ended
     assert (out / "table2.md").is_file() and (out / "fig3.png").is_file()
     assert "NavMesh" in (out / "table2.md").read_text()
 

@@ -12,7 +12,8 @@ with its mean action in `navigate.num_envs` lockstep envs with one batched forwa
 (coopuq.rl.evaluate); a baseline (NavMesh; ORCA, privileged) runs the same episodes one by
 one. Every robot's outcome and trajectory becomes Table II's metrics with their spread and
 Wilson intervals (coopuq.metrics.navigation.table2_metrics), written to metrics.json
-(the schema: docs/navigate_metrics.md); a sweep's report merges the seeds into Table II.
+(the schema: docs/navigate_metrics.md) with every robot's outcome, and the trajectories to
+trajectories_<scenario>.npz; a sweep's report merges the seeds into Table II.
 """
 
 from __future__ import annotations
@@ -184,7 +185,36 @@ def _scenario_result(episodes: list[EpisodeRecord], options, wall_s: float) -> d
         "robots": sum(len(r) for r in per_robot),
         "wall_s": wall_s,
         "metrics": table2_metrics(per_robot),
+        "per_robot": per_robot,  # per episode, per robot: outcome, NT, PL, AA, ITR, SD
     }
+
+
+def write_trajectories(path: Path, episodes: list[EpisodeRecord]) -> None:
+    """Every robot's trajectory of every episode, padded with NaN to the longest episode:
+    poses (N, T+1, R, 3), velocities (N, T+1, R, 2) world frame, clearance (N, T+1, R) m,
+    end_step (N, R) and event (N, R) (an index into coopuq.sim.events.EVENTS)."""
+    from coopuq.io import write_bytes_atomic
+    from coopuq.sim.events import EVENTS
+
+    n, t = len(episodes), max(len(ep.poses) for ep in episodes)
+    r = len(episodes[0].agents)
+    arrays = {
+        "poses": np.full((n, t, r, 3), np.nan),
+        "velocities": np.full((n, t, r, 2), np.nan),
+        "clearance": np.full((n, t, r), np.nan),
+        "end_step": np.zeros((n, r), np.int64),
+        "event": np.zeros((n, r), np.int8),
+    }
+    for k, ep in enumerate(episodes):
+        steps = len(ep.poses)
+        arrays["poses"][k, :steps] = ep.poses
+        arrays["velocities"][k, :steps] = ep.velocities
+        arrays["clearance"][k, :steps] = ep.clearance
+        arrays["end_step"][k] = [ep.end_step[a] for a in ep.agents]
+        arrays["event"][k] = [EVENTS.index(ep.events[a]) for a in ep.agents]
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **arrays)
+    write_bytes_atomic(path, buffer.getvalue())
 
 
 def _format(scenario: str, result: dict) -> str:
@@ -258,6 +288,7 @@ def run(cfg: RunConfig) -> dict:
         finally:
             progress.close()
         results[name] = _scenario_result(episodes, options, time.perf_counter() - start)
+        write_trajectories(out / f"trajectories_{name}.npz", episodes)
         print(_format(name, results[name]))
         if options.record and name == options.scenarios[0]:
             _record(cfg, trained, actor, setup, env_cfg, out)
