@@ -312,3 +312,24 @@ def test_the_faster_runtimes_give_the_same_forecasts(live, runtime, monkeypatch)
         assert torch.allclose(a["maps"], b["maps"], atol=1e-5)
     with pytest.raises(ValueError, match="runtime must be channels_last, eager or compile"):
         PolicyObservations(cfg, ENV, 2, "early", net, runtime="onnx")
+
+
+@pytest.mark.parametrize("fusion, aggregate", [("late", "uncertainty"), ("early", "uncertainty")])
+def test_a_step_where_every_robot_has_left_gives_zero_forecasts(live, fusion, aggregate):
+    """The last batch of a single env whose robots all terminated observes nobody: no forward
+    over zero windows (a one-env evaluation records that state for Fig. 5)."""
+    import dataclasses
+
+    batches, _ = live
+    cfg = ObservationConfig(obs="uncertainty", samples=1)
+    policy_obs = PolicyObservations(cfg, ENV, 2, fusion, predictor(fusion, aggregate), seed=1)
+    policy_obs.push(batches[0])
+    policy_obs.build()
+    nobody = np.zeros_like(batches[1].observed)
+    empty = dataclasses.replace(
+        batches[1], observed=nobody, active=nobody, episode_start=nobody.copy()
+    )
+    policy_obs.push(empty)
+    out = policy_obs.build()
+    assert out["pred"].shape == (2, 3, 5, 64, 64)
+    assert not out["pred"].any() and not out["unc"].any() and not out["maps"].any()

@@ -4,6 +4,8 @@
 defaults:
   - override /fusion: early
 
+job: predict
+
 eval:
   seeds: [0, 1, 2]
 

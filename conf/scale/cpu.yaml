@@ -12,3 +12,6 @@ scenario: {max_steps: 400}
 episodes: {count: 200, render: {size: 640}}
 rl: {num_envs: 8, rollout: 200, total_env_steps: 1500000, checkpoint_every: 5}
 navigate: {episodes: 300, num_envs: 10}  # per scenario and training seed
+# the orderings of Table II and Fig. 3 (two training seeds, 300 episodes per scenario); this
+# is far beyond 2.5 h on two cores: see the README (Table II) for the measured rates
+paper: {seeds: [0, 1], episodes: 300, policy_decoder: direct}

@@ -282,6 +282,10 @@ class PolicyObservations:
         seed = int(np.random.SeedSequence([self.seed, self.forwards]).generate_state(1)[0])
         self.forwards += 1
         flat = torch.from_numpy(np.flatnonzero(ready)).to(self.device)
+        if len(flat) == 0:  # every robot has left (each env resets on its next step)
+            h, s = self.window.future, self.window.size
+            zeros = torch.zeros((ready.size, h, s, s), device=self.device)
+            return zeros, zeros.clone()
         every = len(flat) == ready.size
         picked = rows if every else {key: v.index_select(0, flat) for key, v in rows.items()}
         devices = [self.device.index or 0] if self.device.type == "cuda" else []

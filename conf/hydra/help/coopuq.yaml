@@ -16,7 +16,7 @@ footer: |-
     coopuq job=policy fusion=none policy=perception       the perception-only policy (MAPPO)
     coopuq job=navigate fusion=early policy=coopuq        Table II's evaluation, test + OOD worlds
     coopuq job=navigate policy=navmesh                    the NavMesh baseline (policy=orca: ORCA)
-    coopuq scale=smoke train.max_steps=10 train.lr=0.1    any option, from the command line
+    coopuq job=predict scale=smoke train.max_steps=10     any option, from the command line
     coopuq --cfg job [overrides]     the composed config: every key you can override
     coopuq --hydra-help              Hydra's own options (launchers, sweepers, logging)
 
