@@ -58,6 +58,7 @@ def test_summary_legend_explains_every_column():
     assert "(s)" in legend and "(m)" in legend and "(m/s^2)" in legend
 
 
+@pytest.mark.slow  # 15 s: two episode jobs; same bytes are also tested per layer
 def test_same_seed_same_metrics(tmp_path):
     a, b = tmp_path / "a", tmp_path / "b"
     for d in (a, b):
@@ -236,6 +237,7 @@ def _read_into(stream, sink: list[str]) -> None:
         sink.append(chunk)
 
 
+@pytest.mark.slow  # 12 s; the in-process interrupt tests stay in the default suite
 def test_ctrl_c_during_training_exits_130_and_keeps_nothing(smoke_cache, tmp_path):
     """A real SIGINT while Lightning trains: one line, exit 130, no checkpoint, no DONE.json
     for the predictor (the dataset, finished before, stays cached)."""

@@ -101,6 +101,7 @@ def test_different_seed_different_data(built, tmp_path):
     assert episode_seed(5, "train", 0) != episode_seed(5, "test", 0)
 
 
+@pytest.mark.slow  # 11 s: kills a real build
 def test_kill_and_resume_gives_the_uninterrupted_dataset(tmp_path):
     out = tmp_path / "killed"
     args = [

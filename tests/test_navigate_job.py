@@ -83,32 +83,21 @@ def test_the_pipeline_of_each_mode_runs_its_table_ii_rows():
         _plan("paper.methods=[nope]")
 
 
-def test_a_baseline_pipeline_writes_table_ii_and_fig_3(tmp_path):
+@pytest.mark.usefixtures("keep_torch_threads")
+def test_a_baseline_pipeline_writes_table_ii_and_fig_3(tmp_path, monkeypatch):
     """The shortest pipeline: no Table I, no policy, NavMesh on two worlds (a single run
-    reports into its own directory)."""
+    reports into its own directory); in process, through the CLI's entry point."""
+    from coopuq import run as coopuq_run
+
     out = tmp_path / "run"
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "coopuq.run",
-            "scale=smoke",
-            "fusion=none",
-            "threads=1",
-            "paper.table1=false",
-            "paper.methods=[]",
-            "navigate.episodes=1",
-            "navigate.max_steps=30",
-            "navigate.scenarios=[test,rushing]",
-            f"cache_dir={tmp_path / 'cache'}",
-            f"hydra.run.dir={out}",
-        ],  # fmt: skip
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert r.returncode == 0, r.stderr[-2000:]
+    argv = [
+        "coopuq.run", "scale=smoke", "fusion=none", "threads=1", "paper.table1=false",
+        "paper.methods=[]", "navigate.episodes=1", "navigate.max_steps=30",
+        "navigate.scenarios=[test,rushing]", f"cache_dir={tmp_path / 'cache'}",
+        f"hydra.run.dir={out}",
+    ]  # fmt: skip
+    monkeypatch.setattr(sys, "argv", argv)
+    coopuq_run.main()
     metrics = json.loads((out / "navigate-navmesh" / "metrics.json").read_text())
     assert metrics["job"] == "navigate" and set(metrics["scenarios"]) == {"test", "rushing"}
     sr = metrics["scenarios"]["test"]["metrics"]["SR"]

@@ -149,6 +149,7 @@ def test_scan_match_trajectory_starting_blind() -> None:
     assert np.abs(est).max() < 1e-3
 
 
+@pytest.mark.slow  # 7 s; the synthetic drive stays in the default suite
 @pytest.mark.skipif(not REAL.is_dir(), reason=f"real recordings not found at {REAL}")
 def test_scan_match_trajectory_real_hokuyo() -> None:
     # The recording has no odometry or ground truth, so this checks plausibility only: a
