@@ -129,8 +129,10 @@ def test_the_table2_grid_skips_the_points_that_are_no_table_ii_row(overrides, re
 
     cfg = compose(["experiment=table2", "scale=smoke", OUT, *overrides])
     assert cfg.job == "navigate"
-    got = not_a_table_ii_row(cfg)
+    got = not_a_table_ii_row(cfg, grid=True)
     assert got is None if reason is None else reason in got
+    if cfg.policy.is_baseline:  # a single run evaluates a baseline whatever fusion says
+        assert not_a_table_ii_row(cfg, grid=False) is None
 
 
 @pytest.mark.slow

@@ -229,15 +229,23 @@ def _format(scenario: str, result: dict) -> str:
     return f"{scenario:15s} {shown}  (SR 95% [{lo:.2f}, {hi:.2f}], {result['episodes']} ep)"
 
 
-def not_a_table_ii_row(cfg: RunConfig) -> str | None:
+def not_a_table_ii_row(cfg: RunConfig, grid: bool | None = None) -> str | None:
     """Why this (method, fusion, seed) is no Table II row, or None: a grid over fusion ×
-    method × seed (experiment=table2) holds such points, and they are skipped, not failed."""
+    method × seed (experiment=table2) holds such points, and they are skipped, not failed.
+    A baseline neither cooperates nor trains: in a grid (`grid`, default: this is a Hydra
+    multirun) it is evaluated once, at fusion=none and rl.seed=0; a single run evaluates it
+    whatever `fusion` says."""
+    from coopuq.jobs.paper import in_multirun
+
     policy, fusion, seed = cfg.policy, cfg.fusion.mode, cfg.rl.seed
-    if policy.is_baseline and (fusion != "none" or seed != 0):
+    grid = in_multirun() if grid is None else grid
+    if policy.is_baseline and grid and (fusion != "none" or seed != 0):
         return (
             f"{policy.method} neither cooperates nor trains: it is evaluated once, with "
             f"fusion=none and rl.seed=0 (here fusion={fusion}, rl.seed={seed})"
         )
+    if policy.is_baseline:
+        return None
     if policy.uncertainty_fusion and fusion not in ("early", "late"):
         return f"{policy.method} fuses by uncertainty: it needs fusion=early or late"
     if fusion == "middle":

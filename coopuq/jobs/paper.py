@@ -139,7 +139,7 @@ def run(cfg: RunConfig) -> dict:
         "elapsed_s": time.perf_counter() - t0,
     }
     write_json_atomic(Path(cfg.out_dir) / "metrics.json", checks.json_ready(metrics), owner="paper")
-    if not _in_sweep():
+    if not in_multirun():
         report_sweep(Path(cfg.out_dir))
     walls = ", ".join(f"{d['stage']} {d['wall_s']:.0f} s" for d in done)
     total = metrics["elapsed_s"]
@@ -147,7 +147,7 @@ def run(cfg: RunConfig) -> dict:
     return metrics
 
 
-def _in_sweep() -> bool:
+def in_multirun() -> bool:
     """Whether this job is one of a Hydra multirun (whose callback reports the whole sweep)."""
     try:
         from hydra.core.hydra_config import HydraConfig
