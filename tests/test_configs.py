@@ -142,7 +142,9 @@ def test_the_predict_job_refuses_nodes_that_disagree(key, value, message):
     "override, message",
     [
         ("train.bogus=1", "unknown option train.bogus; train takes: accelerator, batch_size,"),
-        ("train.lr=abc", "train.lr must be a float, got 'abc'"),
+        pytest.param(  # the same refusal path as above; in-process tests cover the type
+            "train.lr=abc", "train.lr must be a float, got 'abc'", marks=pytest.mark.slow
+        ),
     ],
 )
 def test_unknown_key_and_wrong_type_are_one_line_with_exit_2_through_the_cli(
