@@ -162,6 +162,29 @@ def test_map_encoder_equals_the_convlstm_cell_frame_by_frame():
     assert encoder.input_pool == 4  # the smoke preset pools, so the block max is exercised
 
 
+def test_maps_pooled_once_at_collection_give_the_same_outputs_and_gradients():
+    trunk = seeded(RecurrentTrunk, SMALL)
+    obs = observation(SMALL, 3, 4, seed=7)
+    b, t, c, s, _ = obs["maps"].flatten(0, 1).shape
+    p = SMALL.input_pool
+    blocks = obs["maps"].numpy().reshape(3, 4, t, c, s // p, p, s // p, p)
+    pooled = trunk.pool_maps(obs)
+    np.testing.assert_array_equal(pooled["maps"].numpy(), blocks.max(axis=(5, 7)))  # numpy
+    assert pooled["ego"] is obs["ego"]
+
+    def run(inputs):
+        trunk.zero_grad()
+        features, _ = trunk.forward_sequence(inputs, torch.zeros(4, 16), torch.zeros(3, 4).bool())
+        features.square().sum().backward()
+        return features.detach(), [q.grad.clone() for q in trunk.parameters()]
+
+    full, full_grads = run(obs)
+    small, small_grads = run(pooled)
+    torch.testing.assert_close(small, full, atol=1e-6, rtol=1e-5)
+    for g_small, g_full in zip(small_grads, full_grads, strict=True):
+        torch.testing.assert_close(g_small, g_full, atol=1e-5, rtol=1e-4)
+
+
 def test_a_new_episode_ignores_the_hidden_state_it_was_given():
     trunk = seeded(RecurrentTrunk, SMALL)
     obs = observation(SMALL, 4)

@@ -46,6 +46,21 @@ def test_every_row_appears_once_per_pass_in_contiguous_chunks_of_one_robot():
     assert sorted(seen) == sorted(buf.values.flatten().tolist())
 
 
+def test_chunks_without_a_valid_row_are_left_out():
+    buf = filled()  # 8 steps × 3 robots, chunks of 4: 6 chunks
+    buf.valid[:, 1] = False  # robot 1 waits for its env's reset all rollout: 2 chunks
+    buf.valid[4:, 2] = False  # robot 2 is done after its first chunk: 1 chunk
+    buf.valid[7, 0] = False  # a partly valid chunk stays
+    chunks = [
+        (int(column[0]) // 100, int(column[0]) % 100)
+        for mb in buf.minibatches(chunk=4, count=2, generator=torch.Generator().manual_seed(1))
+        for column in mb.values.T
+    ]
+    assert sorted(chunks) == [(0, 0), (0, 2), (4, 0)]
+    buf.valid[:] = False
+    assert list(buf.minibatches(chunk=4, count=2)) == []
+
+
 def test_maps_are_stored_at_half_precision_and_returned_as_float32():
     buf = filled()
     assert buf.obs["maps"].dtype == torch.float16

@@ -41,6 +41,7 @@ class MapEncoder(nn.Module):
     ):
         super().__init__()
         self.input_pool = input_pool
+        self.pooled_from = lstm_size * 2 ** len(conv_channels) * input_pool  # S
         layers, width = [], channels
         pad = (kernel - 1) // 2  # halves an even grid for any kernel
         for out in conv_channels:
@@ -51,10 +52,21 @@ class MapEncoder(nn.Module):
         self.project = nn.Linear(lstm_hidden * lstm_size**2, features)
         self.channels_last = channels_last
 
+    def pool(self, maps: Tensor) -> Tensor:
+        """Maps (..., C, S, S) max-pooled by `input_pool` → (..., C, S/p, S/p); max, so an
+        occupied (or uncertain) cell keeps its block occupied. Training pools each observation
+        once, when it is collected, instead of in every epoch's forward of actor and critic."""
+        if self.input_pool == 1:
+            return maps
+        lead = maps.shape[:-3]
+        pooled = F.max_pool2d(maps.reshape(-1, *maps.shape[-3:]), self.input_pool)
+        return pooled.view(*lead, *pooled.shape[1:])
+
     def forward(self, maps: Tensor) -> Tensor:
+        """maps (B, T, C, S, S), or already pooled (B, T, C, S/p, S/p)."""
         b, t = maps.shape[:2]
         x = maps.reshape(b * t, *maps.shape[2:])
-        if self.input_pool > 1:  # max: an occupied (or uncertain) cell keeps its block occupied
+        if self.input_pool > 1 and x.shape[-1] == self.pooled_from:
             x = F.max_pool2d(x, self.input_pool)
         if self.channels_last and torch.is_grad_enabled():
             x = x.contiguous(memory_format=torch.channels_last)
@@ -64,8 +76,9 @@ class MapEncoder(nn.Module):
         gates_x = gates_x.view(b, t, *gates_x.shape[1:])
         w_hidden = conv.weight[:, c_in:]
         h, c = None, gates_x.new_zeros(b, hidden, *gates_x.shape[-2:])
-        for step in range(t):
-            z = gates_x[:, step]
+        # unbind, not gates_x[:, step]: indexing's backward fills a zero tensor of the whole
+        # of gates_x per frame (a fifth of a demo update's time); unbind's stacks once
+        for z in gates_x.unbind(1):
             if h is not None:
                 z = z + F.conv2d(h, w_hidden, padding=conv.padding)
             h, c = lstm_gates(z, c)

@@ -28,6 +28,8 @@ def check_observation(obs: dict, cfg: PolicyNetConfig, lead: int) -> tuple[int, 
     maps, ego, neighbors, mask = (obs[k] for k in OBS_KEYS)
     dims = tuple(maps.shape[:lead])
     s, t, c = cfg.map_size, cfg.map_frames, cfg.map_channels
+    if cfg.input_pool > 1 and maps.shape[-1] == s // cfg.input_pool:
+        s //= cfg.input_pool  # pooled already (RecurrentTrunk.pool_maps)
     expected = {
         "maps": (*dims, t, c, s, s),
         "ego": (*dims, cfg.ego_dim),
@@ -93,6 +95,11 @@ class RecurrentTrunk(nn.Module):
 
     def initial_hidden(self, batch: int, device=None) -> Tensor:
         return torch.zeros(batch, self.cfg.gru_hidden, device=device)
+
+    def pool_maps(self, obs: dict) -> dict:
+        """obs with its maps max-pooled by `input_pool` (the first thing the map encoder
+        does), so that a rollout stores and replays them small; the rest is unchanged."""
+        return {**obs, "maps": self.maps.pool(obs["maps"])}
 
     def encode(self, obs: dict, lead: int) -> Tensor:
         """The fusion MLP's output (*lead dims, fusion_hidden), encoders on the flat batch."""

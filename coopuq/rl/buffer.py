@@ -92,7 +92,12 @@ class RolloutBuffer:
         self, chunk: int, count: int, generator: torch.Generator | None = None
     ) -> Iterator[Minibatch]:
         """The T·N/chunk chunks (each robot's rollout cut every `chunk` steps) in a random
-        order, dealt into `count` minibatches (MAPPO's recurrent generator)."""
+        order, dealt into `count` minibatches (MAPPO's recurrent generator).
+
+        Chunks without a valid row (a robot done and waiting for its env's reset for all
+        `chunk` steps) are left out: every loss is a mean over valid rows, so they add
+        nothing but the cost of their forward and backward (about a quarter of a demo
+        rollout's chunks)."""
         if self.steps % chunk:
             raise ValueError(
                 f"rl.rollout ({self.steps}) must be a multiple of algo.chunk ({chunk})"
@@ -102,8 +107,10 @@ class RolloutBuffer:
         per_agent = self.steps // chunk
         total = per_agent * self.agents
         order = torch.randperm(total, generator=generator)
-        count = min(count, total)
-        for part in order.tensor_split(count):
+        has_valid = self.valid.reshape(per_agent, chunk, self.agents).any(1).flatten()
+        order = order[has_valid[order]]
+        count = min(count, len(order))
+        for part in order.tensor_split(count) if count else ():
             yield self._chunks(part // self.agents, part % self.agents, chunk)
 
     def _chunks(self, chunk_index: Tensor, agent: Tensor, length: int) -> Minibatch:

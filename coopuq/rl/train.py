@@ -260,14 +260,14 @@ def train_policy(
             for opt in opts:
                 for group in opt.param_groups:
                     group["lr"] = lr
-            x = flat(obs)
+            x = actor.trunk.pool_maps(flat(obs))
             buffer = RolloutBuffer(
                 rl.rollout, e_n * r_n, {k: tuple(v.shape[1:]) for k, v in x.items()},
                 setup.net.gru_hidden, setup.net.gru_hidden,
             )  # fmt: skip
             acted_steps = 0
             for t in range(rl.rollout):
-                x = flat(obs)
+                x = actor.trunk.pool_maps(flat(obs))  # stored pooled: the epochs replay them
                 valid = torch.as_tensor(batch.active.reshape(-1))
                 starts = torch.as_tensor(batch.episode_start.reshape(-1))
                 tick = time.perf_counter()
