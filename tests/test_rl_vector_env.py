@@ -45,9 +45,12 @@ def test_transitions_do_not_depend_on_the_worker_count_and_ctrl_c_closes_the_wor
     steps = 2 * 6 + 3  # through at least one auto-reset of every env
     with VectorEnv(cfg, 2, seed=4) as local:
         expected = rollout(local, steps)
+        assert isinstance(local.local_env(1), CoopNavEnv)
     assert sum(b.episode_start.all(1).sum() for b in expected[1:]) >= 2
     envs = VectorEnv(cfg, 2, seed=4, workers=1)  # 2 workers and uneven blocks: slow tests
     procs = list(envs._procs)
+    with pytest.raises(ValueError, match="local_env needs workers=0"):
+        envs.local_env(0)
     try:
         for want, got in zip(expected, rollout(envs, steps), strict=True):
             assert_same(want, got)

@@ -3,7 +3,6 @@ print every robot's events and the navigation statistics."""
 
 from __future__ import annotations
 
-import importlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -65,14 +64,13 @@ class EpisodesConfig:
 
 def check_video_backend() -> None:
     """MP4 needs the ffmpeg that the `video` extra installs; refuse before anything runs."""
-    try:
-        ffmpeg = importlib.import_module("imageio_ffmpeg")
-        ffmpeg.get_ffmpeg_exe()
-    except (ImportError, RuntimeError, OSError):
+    from coopuq.sim.render import has_mp4_backend  # PIL and the drawing code, only here
+
+    if not has_mp4_backend():
         raise ValueError(
             "episodes.render.format=mp4 needs ffmpeg: pip install coopuq[video] "
             "(or episodes.render.format=gif, or episodes.render.enabled=false)"
-        ) from None
+        )
 
 
 def _describe(ep: EpisodeRecord, index: int) -> str:

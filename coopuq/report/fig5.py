@@ -18,7 +18,6 @@ frames (about 1 MB each, 240 MB there) until the GIF is written.
 
 from __future__ import annotations
 
-import importlib
 import math
 import os
 from collections.abc import Iterator
@@ -49,7 +48,13 @@ from coopuq.report.gif_palette import on_palette, shared_palette
 from coopuq.sim.events import EVENTS
 
 # `save_episode`'s writers (private there), so Fig. 5 loops and is encoded as episodes are.
-from coopuq.sim.render import _write_gif, _write_mp4, render_frame, world_to_pixel
+from coopuq.sim.render import (
+    has_mp4_backend,
+    render_frame,
+    world_to_pixel,
+    write_gif,
+    write_mp4,
+)
 from coopuq.sim.render_draw import (
     FLOOR_COLOR,
     HEADING_COLOR,
@@ -300,14 +305,11 @@ def _check_target(path: Path, fps: int) -> str:
         )
     if path.is_dir():
         raise IsADirectoryError(f"fig5 path {str(path)!r} is a directory")
-    if suffix == ".mp4":
-        try:  # the check of coopuq.jobs.episodes.check_video_backend
-            importlib.import_module("imageio_ffmpeg").get_ffmpeg_exe()
-        except (ImportError, RuntimeError, OSError):
-            raise ValueError(
-                f"fig5 path {str(path)!r}: writing .mp4 needs ffmpeg: pip install coopuq[video] "
-                "(or write fig5.gif)"
-            ) from None
+    if suffix == ".mp4" and not has_mp4_backend():
+        raise ValueError(
+            f"fig5 path {str(path)!r}: writing .mp4 needs ffmpeg: pip install coopuq[video] "
+            "(or write fig5.gif)"
+        )
     return suffix
 
 
@@ -344,9 +346,9 @@ def write_fig5(
         last = len(frames) - 1
         samples = [frames.image(k) for k in sorted({0, last // 2, last})]
         palette = shared_palette(samples, _flat_colours(frames.episodes))
-        images, writer = on_palette(frames, palette), _write_gif
+        images, writer = on_palette(frames, palette), write_gif
     else:
-        images, writer = iter(frames), _write_mp4
+        images, writer = iter(frames), write_mp4
     with atomic_write(target, owner="fig5") as tmp:
         writer(tmp, images, fps)
     return target

@@ -184,7 +184,7 @@ def record_episode(
     once the ego has left; None without a predictor): the frames of Fig. 5."""
     venv = VectorEnv(env, 1, seed=seed, episode_seeds=[[evaluation_seed(seed, episode)]])
     observer = PolicyObservations(setup.observation, env, 1, setup.fusion, predictor, seed=seed)
-    world = venv._local.envs[0]  # workers=0: the env lives in this process
+    world = venv.local_env(0)
     states, forecast, uncertainty = [], [], []
     try:
         batch = venv.reset()

@@ -198,6 +198,13 @@ class VectorEnv:
             raise
 
     # -- the API -----------------------------------------------------------------------------
+    def local_env(self, index: int):
+        """Env `index` itself (a CoopNavEnv), for reading its world between steps (rendering
+        an episode); only with workers=0, where the envs live in this process."""
+        if self._local is None:
+            raise ValueError("local_env needs workers=0: the envs live in worker processes")
+        return self._local.envs[index]
+
     def reset(self) -> StepBatch:
         """Reset every env (a new episode from each env's own generator)."""
         return self._run("reset", None)

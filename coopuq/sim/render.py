@@ -195,6 +195,16 @@ def save_png(state: Mapping[str, Any], path: str | os.PathLike[str], **kwargs: A
     return _write_atomically(path, lambda tmp: img.save(tmp, format="PNG"))
 
 
+def has_mp4_backend() -> bool:
+    """Whether MP4 can be written: imageio-ffmpeg installed and its ffmpeg binary present
+    (the `video` extra). The one check behind every MP4 writer's refusal."""
+    try:
+        importlib.import_module("imageio_ffmpeg").get_ffmpeg_exe()
+    except (ImportError, RuntimeError, OSError):
+        return False
+    return True
+
+
 def _check_episode_target(path: Path, fps: int) -> str:
     """Validate the episode extension, frame rate and backend; return the lower-case suffix."""
     suffix = path.suffix.lower()
@@ -205,7 +215,7 @@ def _check_episode_target(path: Path, fps: int) -> str:
         )
     if not fps > 0:
         raise ValueError(f"fps must be positive, got {fps}")
-    if suffix == ".mp4" and importlib.util.find_spec("imageio_ffmpeg") is None:
+    if suffix == ".mp4" and not has_mp4_backend():
         raise RuntimeError(
             "writing .mp4 needs the optional imageio-ffmpeg backend: "
             "pip install coopuq[video] (or save the episode as .gif)"
@@ -228,7 +238,7 @@ def _frames(
         yield img
 
 
-def _write_gif(tmp: Path, frames: Iterator[Image.Image], fps: int) -> None:
+def write_gif(tmp: Path, frames: Iterator[Image.Image], fps: int) -> None:
     """An animated GIF that loops forever, 1000 / fps ms per frame."""
     first = next(frames)
     first.save(
@@ -251,7 +261,7 @@ def _even(img: Image.Image) -> np.ndarray:
     return np.asarray(padded)
 
 
-def _write_mp4(tmp: Path, frames: Iterator[Image.Image], fps: int) -> None:
+def write_mp4(tmp: Path, frames: Iterator[Image.Image], fps: int) -> None:
     """An H.264 MP4 through imageio's FFMPEG plugin (needs imageio-ffmpeg)."""
     import imageio.v2 as iio
 
@@ -280,6 +290,6 @@ def save_episode(
         raise ValueError("save_episode needs at least one state")
     # Rendered before any file exists, so bad kwargs or a bad first state leave nothing behind.
     first = _render_image(states[0], **kwargs)
-    writer = _write_gif if suffix == ".gif" else _write_mp4
+    writer = write_gif if suffix == ".gif" else write_mp4
     frames = _frames(first, states[1:], kwargs)
     return _write_atomically(target, lambda tmp: writer(tmp, frames, fps))
