@@ -170,6 +170,8 @@ def test_smoke_sweep_runs_the_whole_paper(tmp_path):
         timeout=1800,
     )
     assert r.returncode == 0, r.stderr[-3000:]
+    assert "sweep    job 1/3 done (fusion=early)" in r.stdout and "about" in r.stdout
+    assert "sweep    job 3/3 done (fusion=none)" in r.stdout
     table2 = (sweep / "table2.md").read_text()
     rows = [ln for ln in table2.splitlines() if ln.startswith("| ") and "---" not in ln][1:]
     assert [r.split(" | ")[0].strip("| ") for r in rows] == [

@@ -8,11 +8,14 @@ for `navigate`). Jobs with no reporter (`episodes`, `policy`) are skipped.
 from __future__ import annotations
 
 import json
+import time
 from collections.abc import Callable
 from pathlib import Path
 
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig
+
+from coopuq.report.pace import job_name, pace_line, sweep_plan
 
 
 def report_table1(sweep_dir: Path) -> None:
@@ -113,5 +116,35 @@ def report_sweep(sweep_dir: Path) -> list[str]:
 
 
 class ReportCallback(Callback):
+    """Reports the sweep when it ends; under the basic launcher also prints its pace after
+    every job (coopuq.report.pace)."""
+
+    def __init__(self) -> None:
+        self._total: int | None = None
+        self._swept: tuple[str, ...] = ()
+        self._sweep_start = self._job_start = None
+        self._done = 0
+
+    def on_multirun_start(self, config: DictConfig, **kwargs) -> None:
+        if "BasicLauncher" not in str(config.hydra.launcher.get("_target_", "")):
+            return
+        params = config.hydra.sweeper.get("params") or {}
+        overrides = list(config.hydra.overrides.task)
+        self._total, self._swept = sweep_plan(overrides, {k: str(v) for k, v in params.items()})
+        self._sweep_start = time.perf_counter()
+
+    def on_job_start(self, config: DictConfig, **kwargs) -> None:
+        self._job_start = time.perf_counter()
+
+    def on_job_end(self, config: DictConfig, job_return, **kwargs) -> None:
+        if self._sweep_start is None or self._job_start is None:
+            return
+        self._done += 1
+        now = time.perf_counter()
+        name = job_name(list(config.hydra.overrides.task), self._swept)
+        print(
+            pace_line(self._done, self._total, now - self._job_start, now - self._sweep_start, name)
+        )
+
     def on_multirun_end(self, config: DictConfig, **kwargs) -> None:
         report_sweep(Path(config.hydra.sweep.dir))
