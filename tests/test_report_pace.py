@@ -38,20 +38,40 @@ def test_the_estimate_is_the_mean_job_time_times_the_jobs_left():
     assert "job 1/? done" in pace_line(1, None, 30.0, 30.0, "x=1")
 
 
-def test_a_multirun_prints_its_pace_after_every_job(tmp_path):
-    import subprocess
-    import sys
+def test_the_callback_prints_a_line_after_every_job_of_a_basic_sweep(capsys):
+    """The callback as Hydra's basic launcher calls it (the slow smoke sweep of
+    tests/test_pipeline.py checks the lines of a real multirun)."""
+    from omegaconf import OmegaConf
 
-    r = subprocess.run(
-        [
-            sys.executable, "-m", "coopuq.run", "-m", "job=episodes", "scale=smoke",
-            "episodes.count=1", "episodes.render.enabled=false", "seed=0,1",
-            f"hydra.sweep.dir={tmp_path / 'sweep'}", f"cache_dir={tmp_path / 'cache'}",
-        ],
-        capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
-    assert r.returncode == 0, r.stderr[-2000:]
-    lines = [ln for ln in r.stdout.splitlines() if ln.startswith("sweep    job")]
-    assert len(lines) == 2, r.stdout[-2000:]
-    assert lines[0].startswith("sweep    job 1/2 done (seed=0) in ") and "to go" in lines[0]
-    assert lines[1].startswith("sweep    job 2/2 done (seed=1) in ") and "to go" not in lines[1]
+    from coopuq.report.callback import ReportCallback
+
+    def config(task, launcher="hydra._internal.core_plugins.basic_launcher.BasicLauncher"):
+        return OmegaConf.create(
+            {
+                "hydra": {
+                    "launcher": {"_target_": launcher},
+                    "sweeper": {"params": {"rl.seed": "0,1"}},
+                    "overrides": {"task": task},
+                    "job": {"name": "run"},
+                }
+            }
+        )
+
+    callback = ReportCallback()
+    callback.on_multirun_start(config(["fusion=early,late", "scale=smoke"]))
+    for fusion in ("early", "late"):
+        for seed in (0, 1):
+            job = config(["scale=smoke", f"fusion={fusion}", f"rl.seed={seed}"])
+            callback.on_job_start(job)
+            callback.on_job_end(job, None)
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 4
+    assert lines[0].startswith("sweep    job 1/4 done (fusion=early, rl.seed=0) in 0.0 min")
+    assert "to go" in lines[2] and "to go" not in lines[3]
+    assert lines[3].startswith("sweep    job 4/4 done (fusion=late, rl.seed=1)")
+
+    other = ReportCallback()  # joblib, submitit: the jobs run elsewhere, nothing is printed
+    other.on_multirun_start(config(["fusion=early,late"], launcher="hydra_plugins.joblib.X"))
+    other.on_job_start(config(["fusion=early"]))
+    other.on_job_end(config(["fusion=early"]), None)
+    assert capsys.readouterr().out == ""
