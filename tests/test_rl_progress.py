@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from coopuq.rl.progress import COLUMNS, EpisodeTracker, ProgressLog
+from coopuq.rl.progress import COLUMNS, EpisodeTracker, ProgressLog, pooled_rate
 from coopuq.sim.events import EVENTS
 
 
@@ -43,3 +43,12 @@ def test_resume_drops_the_rows_after_the_checkpoint(tmp_path):
     assert list(rows.rows()[0]) == list(COLUMNS)
     ProgressLog(tmp_path)  # a fresh run starts an empty log
     assert rows.rows() == []
+
+
+def test_pooled_rate_weights_each_iteration_by_its_episodes():
+    rates = np.array([1.0, 0.0, np.nan, 0.5, 0.0])
+    episodes = np.array([1, 3, 0, 4, 2])
+    got = pooled_rate(rates, episodes, window=2)
+    # by hand: [1/1, (1+0)/(1+3), 0/3, 2/4, 2/6]
+    np.testing.assert_allclose(got, [1.0, 0.25, 0.0, 0.5, 2 / 6])
+    assert np.isnan(pooled_rate(np.array([np.nan, 0.2]), np.array([0, 0]), 3)).all()

@@ -12,7 +12,7 @@ train: {max_steps: 500, batch_size: 16, max_time_s: 900, lr: 0.003, val_every: 4
 eval: {windows: 300, batch_size: 32, samples: 4, fps_windows: 20, fps_repeats: 3, bandwidth_steps: 50}
 scenario: {max_steps: 400}                 # job=episodes: 40 s episodes
 episodes: {count: 20, render: {size: 480}}
-rl: {num_envs: 8, rollout: 100, total_env_steps: 48000, checkpoint_every: 10}
+rl: {num_envs: 8, rollout: 100, total_env_steps: 96000, checkpoint_every: 10}  # perception: ~30 min here
 navigate: {episodes: 100, num_envs: 10}  # per scenario and training seed
 # make demo: the policies half is a check of the pipeline in about half an hour, not a result
 # (the cpu and paper presets train and evaluate at their sizes)

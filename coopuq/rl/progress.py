@@ -111,8 +111,23 @@ def _format(value) -> str:
     return str(value)
 
 
-def plot_learning_curves(rows: list[dict], path: Path, title: str) -> Path:
-    """SR and return, and cost against ε with λ, over environment steps (PNG)."""
+def pooled_rate(rates: np.ndarray, episodes: np.ndarray, window: int) -> np.ndarray:
+    """Rates of the episodes that ended in each iteration pooled over the last `window`
+    iterations (Σ rate·episodes / Σ episodes), NaN where none ended: (I,) → (I,). A handful
+    of episodes end per iteration, so the raw rate jumps between 0 and 1."""
+    rates, episodes = np.asarray(rates, float), np.asarray(episodes, float)
+    known = np.isfinite(rates) & (episodes > 0)
+    ended = np.where(known, episodes, 0.0)
+    hits = np.where(known, rates * episodes, 0.0)
+    kernel = np.ones(window)
+    total = np.convolve(ended, kernel)[: len(ended)]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(total > 0, np.convolve(hits, kernel)[: len(hits)] / total, np.nan)
+
+
+def plot_learning_curves(rows: list[dict], path: Path, title: str, window: int = 10) -> Path:
+    """SR and return, and cost against ε with λ, over environment steps (PNG); rates and
+    return also pooled over the last `window` iterations."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -123,12 +138,18 @@ def plot_learning_curves(rows: list[dict], path: Path, title: str) -> Path:
 
     steps = column("env_steps")
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
-    axes[0].plot(steps, column("sr"), marker=".", label="SR")
-    axes[0].plot(steps, column("cr"), marker=".", label="CR")
-    axes[0].set(ylim=(-0.02, 1.02), title="episodes ended in each iteration", ylabel="rate")
+    episodes = column("episodes")
+    for name, color in (("sr", "tab:blue"), ("cr", "tab:orange")):
+        rate = column(name)
+        axes[0].plot(steps, rate, marker=".", ls="", color=color, alpha=0.35)
+        pooled = pooled_rate(rate, episodes, window)
+        axes[0].plot(steps, pooled, color=color, lw=2, label=f"{name.upper()}, last {window} it.")
+    axes[0].set(ylim=(-0.02, 1.02), title="episodes ended (dots: per iteration)", ylabel="rate")
     axes[0].legend()
-    axes[1].plot(steps, column("return"), marker=".", color="tab:green")
-    axes[1].set(title="mean episode return (per robot)", ylabel="return")
+    ret = column("return")
+    axes[1].plot(steps, ret, marker=".", ls="", color="tab:green", alpha=0.35)
+    axes[1].plot(steps, pooled_rate(ret, episodes, window), color="tab:green", lw=2)
+    axes[1].set(title=f"episode return per robot (line: last {window} it.)", ylabel="return")
     cost = column("cost")
     axes[2].plot(steps, cost, marker=".", color="tab:red", label="cost per step")
     if not np.isfinite(cost).any():
