@@ -163,7 +163,7 @@ def plot_learning_curves(rows: list[dict], path: Path, title: str, window: int =
     if np.isfinite(lam).any():
         twin = axes[2].twinx()
         twin.plot(steps, lam, color="tab:purple", label="λ")
-        twin.set_ylabel("λ", color="tab:purple")
+        twin.set_ylabel("λ", color="tab:purple", rotation=0, labelpad=8)  # upright: a turned λ reads as "<"
     axes[2].legend(loc="upper left")
     for ax in axes:
         ax.set_xlabel("environment steps")
@@ -171,7 +171,7 @@ def plot_learning_curves(rows: list[dict], path: Path, title: str, window: int =
     fig.suptitle(title)
     fig.tight_layout()
     tmp = Path(path).with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=110)
+    fig.savefig(tmp, dpi=110, bbox_inches="tight")  # keeps the twin λ axis label
     plt.close(fig)
     tmp.replace(path)
     return Path(path)
