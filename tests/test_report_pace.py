@@ -33,7 +33,9 @@ def test_an_override_hydra_would_refuse_gives_no_count():
 def test_the_estimate_is_the_mean_job_time_times_the_jobs_left():
     # 2 of 5 jobs took 600 s in all: 3 left at 300 s each → 15 min
     line = pace_line(2, 5, 420.0, 600.0, "fusion=late")
-    assert line == "sweep    job 2/5 done (fusion=late) in 7.0 min; 10 min so far, about 15 min to go"
+    assert (
+        line == "sweep    job 2/5 done (fusion=late) in 7.0 min; 10 min so far, about 15 min to go"
+    )
     assert pace_line(3, 3, 60.0, 1800.0, "fusion=none").endswith("30 min so far")
     assert "job 1/? done" in pace_line(1, None, 30.0, 30.0, "x=1")
 

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from coopuq.rl.progress import COLUMNS, EpisodeTracker, ProgressLog, pooled_rate
+from coopuq.rl.progress import COLUMNS, EpisodeTracker, ProgressLog, pooled_mean
 from coopuq.sim.events import EVENTS
 
 
@@ -45,10 +45,10 @@ def test_resume_drops_the_rows_after_the_checkpoint(tmp_path):
     assert rows.rows() == []
 
 
-def test_pooled_rate_weights_each_iteration_by_its_episodes():
+def test_pooled_mean_weights_each_iteration_by_its_episodes():
     rates = np.array([1.0, 0.0, np.nan, 0.5, 0.0])
     episodes = np.array([1, 3, 0, 4, 2])
-    got = pooled_rate(rates, episodes, window=2)
+    got = pooled_mean(rates, episodes, window=2)
     # by hand: [1/1, (1+0)/(1+3), 0/3, 2/4, 2/6]
     np.testing.assert_allclose(got, [1.0, 0.25, 0.0, 0.5, 2 / 6])
-    assert np.isnan(pooled_rate(np.array([np.nan, 0.2]), np.array([0, 0]), 3)).all()
+    assert np.isnan(pooled_mean(np.array([np.nan, 0.2]), np.array([0, 0]), 3)).all()

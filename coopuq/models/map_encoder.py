@@ -66,8 +66,8 @@ class MapEncoder(nn.Module):
         """maps (B, T, C, S, S), or already pooled (B, T, C, S/p, S/p)."""
         b, t = maps.shape[:2]
         x = maps.reshape(b * t, *maps.shape[2:])
-        if self.input_pool > 1 and x.shape[-1] == self.pooled_from:
-            x = F.max_pool2d(x, self.input_pool)
+        if x.shape[-1] == self.pooled_from:
+            x = self.pool(x)
         if self.channels_last and torch.is_grad_enabled():
             x = x.contiguous(memory_format=torch.channels_last)
         x = self.convs(x)

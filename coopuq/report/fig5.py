@@ -47,7 +47,7 @@ from coopuq.report.fig5_panels import (
 from coopuq.report.gif_palette import on_palette, shared_palette
 from coopuq.sim.events import EVENTS
 
-# `save_episode`'s writers (private there), so Fig. 5 loops and is encoded as episodes are.
+# `save_episode`'s writers, so Fig. 5 loops and is encoded as episodes are.
 from coopuq.sim.render import (
     has_mp4_backend,
     render_frame,

@@ -6,10 +6,11 @@ process; after each, the report callback prints
     sweep    job 1/3 done (fusion=early) in 19.2 min; 19.2 min so far, about 38 min to go
 
 The estimate is the mean wall time of the jobs done so far times the jobs left: it knows
-nothing of how the jobs differ (the no-cooperation job of `make demo` trains no predictor
-for its policy, so the estimate after the first job runs long). Within a job every long stage
-has a progress bar with its own ETA. Other launchers (joblib, submitit) run jobs in other
-processes or machines, where the callback cannot see the sweep, so it stays silent there.
+nothing of how the jobs differ (the no-cooperation job of `make demo` comes last and reuses
+the predictors the late-fusion job trained, so the estimate after the first job runs long).
+Within a job every long stage has a progress bar with its own ETA. Other launchers (joblib,
+submitit) run jobs in other processes or machines, where the callback cannot see the sweep,
+so it stays silent there.
 """
 
 from __future__ import annotations
@@ -32,11 +33,12 @@ def sweep_plan(
     lines = {}
     for key, value in (params or {}).items():
         lines[str(key)] = f"{key}={value}"
+    parser = OverridesParser.create()
     try:
-        for override in OverridesParser.create().parse_overrides(list(overrides)):
+        for override in parser.parse_overrides(list(overrides)):
             lines[override.key_or_group] = override.input_line
         total, keys = 1, []
-        for override in OverridesParser.create().parse_overrides(list(lines.values())):
+        for override in parser.parse_overrides(list(lines.values())):
             if override.is_sweep_override():
                 total *= len(list(override.sweep_string_iterator()))
                 keys.append(override.key_or_group)

@@ -111,14 +111,14 @@ def _format(value) -> str:
     return str(value)
 
 
-def pooled_rate(rates: np.ndarray, episodes: np.ndarray, window: int) -> np.ndarray:
-    """Rates of the episodes that ended in each iteration pooled over the last `window`
-    iterations (Σ rate·episodes / Σ episodes), NaN where none ended: (I,) → (I,). A handful
-    of episodes end per iteration, so the raw rate jumps between 0 and 1."""
-    rates, episodes = np.asarray(rates, float), np.asarray(episodes, float)
-    known = np.isfinite(rates) & (episodes > 0)
+def pooled_mean(values: np.ndarray, episodes: np.ndarray, window: int) -> np.ndarray:
+    """A per-iteration mean over the episodes that ended in it (SR, CR, return) pooled over
+    the last `window` iterations (Σ value·episodes / Σ episodes), NaN where none ended:
+    (I,) → (I,). A handful of episodes end per iteration, so a raw rate jumps between 0 and 1."""
+    values, episodes = np.asarray(values, float), np.asarray(episodes, float)
+    known = np.isfinite(values) & (episodes > 0)
     ended = np.where(known, episodes, 0.0)
-    hits = np.where(known, rates * episodes, 0.0)
+    hits = np.where(known, values * episodes, 0.0)
     kernel = np.ones(window)
     total = np.convolve(ended, kernel)[: len(ended)]
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -142,13 +142,13 @@ def plot_learning_curves(rows: list[dict], path: Path, title: str, window: int =
     for name, color in (("sr", "tab:blue"), ("cr", "tab:orange")):
         rate = column(name)
         axes[0].plot(steps, rate, marker=".", ls="", color=color, alpha=0.35)
-        pooled = pooled_rate(rate, episodes, window)
+        pooled = pooled_mean(rate, episodes, window)
         axes[0].plot(steps, pooled, color=color, lw=2, label=f"{name.upper()}, last {window} it.")
     axes[0].set(ylim=(-0.02, 1.02), title="episodes ended (dots: per iteration)", ylabel="rate")
     axes[0].legend()
     ret = column("return")
     axes[1].plot(steps, ret, marker=".", ls="", color="tab:green", alpha=0.35)
-    axes[1].plot(steps, pooled_rate(ret, episodes, window), color="tab:green", lw=2)
+    axes[1].plot(steps, pooled_mean(ret, episodes, window), color="tab:green", lw=2)
     axes[1].set(title=f"episode return per robot (line: last {window} it.)", ylabel="return")
     cost = column("cost")
     axes[2].plot(steps, cost, marker=".", color="tab:red", label="cost per step")
@@ -163,7 +163,8 @@ def plot_learning_curves(rows: list[dict], path: Path, title: str, window: int =
     if np.isfinite(lam).any():
         twin = axes[2].twinx()
         twin.plot(steps, lam, color="tab:purple", label="λ")
-        twin.set_ylabel("λ", color="tab:purple", rotation=0, labelpad=8)  # upright: a turned λ reads as "<"
+        # upright: turned, λ reads as "<"
+        twin.set_ylabel("λ", color="tab:purple", rotation=0, labelpad=8)
     axes[2].legend(loc="upper left")
     for ax in axes:
         ax.set_xlabel("environment steps")
@@ -171,7 +172,7 @@ def plot_learning_curves(rows: list[dict], path: Path, title: str, window: int =
     fig.suptitle(title)
     fig.tight_layout()
     tmp = Path(path).with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=110, bbox_inches="tight")  # keeps the twin λ axis label
+    fig.savefig(tmp, dpi=110, bbox_inches="tight")  # the twin axis' label stays inside
     plt.close(fig)
     tmp.replace(path)
     return Path(path)
