@@ -55,9 +55,9 @@ def test_transitions_do_not_depend_on_the_worker_count_and_ctrl_c_closes_the_wor
         for want, got in zip(expected, rollout(envs, steps), strict=True):
             assert_same(want, got)
 
-        def interrupted(command, actions):  # Ctrl-C while the workers step
+        def interrupted(command, actions, hold=None):  # Ctrl-C while the workers step
             for conn in envs._conns:
-                conn.send((command, actions[:1]))
+                conn.send((command, (actions[:1], None)))
             raise KeyboardInterrupt
 
         envs._exchange = interrupted

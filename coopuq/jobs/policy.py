@@ -40,7 +40,7 @@ from coopuq.sim.scenarios import load_scenario
 if TYPE_CHECKING:
     from coopuq.jobs.config import RunConfig
 
-RESULTS = ("progress.csv", "learning_curves.png")
+RESULTS = ("progress.csv", "learning_curves.png", "warm_start.csv")
 
 
 def setup_for(cfg: RunConfig) -> PolicySetup:
@@ -63,7 +63,8 @@ def setup_for(cfg: RunConfig) -> PolicySetup:
     observation = policy.observation()
     frames, channels = observation.map_shape(window.past, window.future)
     net = dataclasses.replace(cfg.net, map_frames=frames, map_channels=channels)
-    cost = dataclasses.replace(cfg.cost, dt=env.dt)
+    # eq. 12 is scaled by the decision's Δt = k·dt (coopuq.rl.decisions)
+    cost = dataclasses.replace(cfg.cost, dt=env.dt * cfg.rl.decision_interval)
     return PolicySetup(env, window, observation, net, cfg.algo, cost, cfg.rl, fusion, aggregate)
 
 
@@ -82,9 +83,12 @@ def frozen_predictor(cfg: RunConfig, setup: PolicySetup) -> tuple[CooperativePre
 
     trained_as = TRAINED_AS[setup.fusion]
     fusion = dataclasses.replace(cfg.fusion, mode=setup.fusion)
-    _, ckpt, _ = prepare(dataclasses.replace(cfg, fusion=fusion))
-    trained = load_predictor(ckpt, cfg.predictor, trained_as)
-    model = CooperativePredictor(cfg.predictor, setup.fusion, setup.aggregate)
+    predictor = cfg.predictor
+    if cfg.policy.decoder is not None:
+        predictor = dataclasses.replace(predictor, decoder=cfg.policy.decoder)
+    _, ckpt, _ = prepare(dataclasses.replace(cfg, fusion=fusion, predictor=predictor))
+    trained = load_predictor(ckpt, predictor, trained_as)
+    model = CooperativePredictor(predictor, setup.fusion, setup.aggregate)
     model.load_state_dict(trained.state_dict())
     model.eval().requires_grad_(False)
     return model, ckpt.parent.name
@@ -102,10 +106,13 @@ class TrainedPolicy:
     trained_as: dict
     trained_now: dict  # train_policy's summary when this call trained it, else {}
 
-    def actor(self, seed: int) -> Actor:
+    def actor(self, seed: int, weights: str = "policy.pt") -> Actor:
         torch.manual_seed(seed)
         actor = Actor(self.setup.net)
-        state = load_policy_state(self.directory / "policy.pt", self.trained_as)
+        if weights == "policy.pt":
+            state = load_policy_state(self.directory / weights, self.trained_as)
+        else:  # the warm start's actor, written by the trainer itself (tensors only)
+            state = torch.load(self.directory / weights, map_location="cpu", weights_only=True)
         actor.load_state_dict(state)
         return actor.eval()
 
@@ -182,9 +189,14 @@ def evaluate(cfg: RunConfig, trained: TrainedPolicy) -> dict | None:
         return None
     env = load_scenario(rl.eval_scenario)
     out = {"scenario": rl.eval_scenario}
-    for name in ("untrained", "trained"):
+    names = ["untrained", "trained"]
+    if (trained.directory / "warm_start.pt").is_file():
+        names.insert(1, "warm_start")
+    for name in names:
         if name == "trained":
             actor = trained.actor(rl.seed)
+        elif name == "warm_start":
+            actor = trained.actor(rl.seed, "warm_start.pt")
         else:
             torch.manual_seed(rl.seed)
             actor = Actor(trained.setup.net).eval()

@@ -106,6 +106,9 @@ class PolicyNetConfig:
     action_dim: int = 2
     init_log_std: float = 0.0
     channels_last: bool = True  # map convolutions in channels_last when taking gradients
+    # the critic uses the actor's map encoder (computed once, trained by both losses); the
+    # paper's and the authors' critics have their own
+    share_encoder: bool = False
 
     def __post_init__(self):
         checks.tuples_from_lists(self)
@@ -149,6 +152,7 @@ class PolicyNetConfig:
                 f"got {self.gat_hidden}"
             )
         checks.flag(f"{OPTION}.channels_last", self.channels_last)
+        checks.flag(f"{OPTION}.share_encoder", self.share_encoder)
         log_std = checks.real_number(self.init_log_std)
         if log_std is None or not math.isfinite(log_std):
             raise ValueError(
@@ -184,6 +188,7 @@ class PolicyNetConfig:
             "gat_heads": 2,
             "fusion_hidden": 64,
             "gru_hidden": 64,
+            "share_encoder": True,  # issue 18: the critic reads the actor's map features
         }
         return cls(**{**base, **overrides})
 
@@ -201,6 +206,7 @@ class PolicyNetConfig:
             "gat_heads": 2,
             "fusion_hidden": 16,
             "gru_hidden": 16,
+            "share_encoder": True,
         }
         return cls(**{**base, **overrides})
 
@@ -266,10 +272,11 @@ class Actor(nn.Module):
         start: Tensor,
         deterministic: bool = False,
         generator: torch.Generator | None = None,
+        map_features: Tensor | None = None,
     ) -> tuple[Tensor, Tensor, Tensor]:
         """One step for B robots → (action (B, A), log_prob (B,), hidden (B, H)); the mean
         action when deterministic, else a draw from `generator` (torch's default if None)."""
-        features, hidden = self.trunk(obs, hidden, start)
+        features, hidden = self.trunk(obs, hidden, start, map_features)
         mean = self.mean(features)
         if deterministic:
             action = mean
@@ -280,13 +287,24 @@ class Actor(nn.Module):
             action = mean + torch.exp(self.log_std) * noise
         return action, gaussian_log_prob(action, mean, self.log_std), hidden
 
+    def mean_sequence(
+        self, obs_seq: dict, hidden0: Tensor, starts: Tensor, map_features: Tensor | None = None
+    ) -> Tensor:
+        """Chunks of L steps for N robots → the mean action (L, N, A) from hidden0 (N, H)."""
+        features, _ = self.trunk.forward_sequence(obs_seq, hidden0, starts, map_features)
+        return self.mean(features)
+
     def evaluate(
-        self, obs_seq: dict, hidden0: Tensor, starts: Tensor, actions: Tensor
+        self,
+        obs_seq: dict,
+        hidden0: Tensor,
+        starts: Tensor,
+        actions: Tensor,
+        map_features: Tensor | None = None,
     ) -> tuple[Tensor, Tensor]:
         """Chunks of L steps for N robots → (log_prob (L, N), entropy (L, N)) of `actions`
         (L, N, A), from the stored hidden state hidden0 (N, H)."""
-        features, _ = self.trunk.forward_sequence(obs_seq, hidden0, starts)
-        mean = self.mean(features)
+        mean = self.mean_sequence(obs_seq, hidden0, starts, map_features)
         log_prob = gaussian_log_prob(actions, mean, self.log_std)
         return log_prob, gaussian_entropy(self.log_std, log_prob.shape)
 
@@ -295,7 +313,12 @@ class Critic(nn.Module):
     """A decentralised critic: its own trunk over the robot's own observation, one linear
     value head per name (`reward`, `cost`)."""
 
-    def __init__(self, cfg: PolicyNetConfig, heads: tuple[str, ...] = ("reward",)):
+    def __init__(
+        self,
+        cfg: PolicyNetConfig,
+        heads: tuple[str, ...] = ("reward",),
+        shared_maps: nn.Module | None = None,
+    ):
         super().__init__()
         heads = tuple(heads)
         if not heads or len(set(heads)) != len(heads) or not set(heads) <= set(VALUE_HEADS):
@@ -306,6 +329,9 @@ class Critic(nn.Module):
         self.trunk = RecurrentTrunk(cfg)
         self.heads = nn.ModuleDict({name: nn.Linear(cfg.gru_hidden, 1) for name in heads})
         init_mappo_(self.trunk)
+        self._shares_maps = shared_maps is not None
+        if shared_maps is not None:  # the actor's map encoder, trained by both losses
+            self.trunk.maps = shared_maps
         for head in self.heads.values():
             init_head_(head, 1.0)
 
@@ -315,16 +341,27 @@ class Critic(nn.Module):
     def _heads(self, features: Tensor) -> dict[str, Tensor]:
         return {name: self.heads[name](features).squeeze(-1) for name in self.head_names}
 
-    def values(self, obs: dict, hidden: Tensor, start: Tensor) -> tuple[dict, Tensor]:
+    def own_parameters(self):
+        """The parameters that are the critic's alone (all but a shared map encoder's)."""
+        shared = {id(p) for p in self.trunk.maps.parameters()} if self.shares_maps else set()
+        return [p for p in self.parameters() if id(p) not in shared]
+
+    @property
+    def shares_maps(self) -> bool:
+        return getattr(self, "_shares_maps", False)
+
+    def values(
+        self, obs: dict, hidden: Tensor, start: Tensor, map_features: Tensor | None = None
+    ) -> tuple[dict, Tensor]:
         """One step → ({name: value (B,)}, hidden (B, H))."""
-        features, hidden = self.trunk(obs, hidden, start)
+        features, hidden = self.trunk(obs, hidden, start, map_features)
         return self._heads(features), hidden
 
     def values_sequence(
-        self, obs_seq: dict, hidden0: Tensor, starts: Tensor
+        self, obs_seq: dict, hidden0: Tensor, starts: Tensor, map_features: Tensor | None = None
     ) -> tuple[dict, Tensor]:
         """Chunks → ({name: value (L, N)}, last hidden (N, H))."""
-        features, hidden = self.trunk.forward_sequence(obs_seq, hidden0, starts)
+        features, hidden = self.trunk.forward_sequence(obs_seq, hidden0, starts, map_features)
         return self._heads(features), hidden
 
 

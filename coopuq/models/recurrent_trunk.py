@@ -101,13 +101,21 @@ class RecurrentTrunk(nn.Module):
         does), so that a rollout stores and replays them small; the rest is unchanged."""
         return {**obs, "maps": self.maps.pool(obs["maps"])}
 
-    def encode(self, obs: dict, lead: int) -> Tensor:
-        """The fusion MLP's output (*lead dims, fusion_hidden), encoders on the flat batch."""
+    def map_features(self, obs: dict, lead: int) -> Tensor:
+        """The map encoder's output on the flat batch (prod(lead dims), map_features): what an
+        actor and a critic that share the encoder (`net.share_encoder`) compute once."""
+        check_observation(obs, self.cfg, lead)
+        return self.maps(obs["maps"].reshape(-1, *obs["maps"].shape[lead:]))
+
+    def encode(self, obs: dict, lead: int, map_features: Tensor | None = None) -> Tensor:
+        """The fusion MLP's output (*lead dims, fusion_hidden), encoders on the flat batch;
+        map_features: the map encoder's output when already computed (`map_features`)."""
         dims = check_observation(obs, self.cfg, lead)
         flat = {k: obs[k].reshape(-1, *obs[k].shape[lead:]) for k in OBS_KEYS}
         ego = self.ego(flat["ego"])
         neighbours = self.neighbours(ego, flat["neighbors"], flat["neighbor_mask"])
-        fused = self.fusion(torch.cat([self.maps(flat["maps"]), ego, neighbours], dim=-1))
+        maps = self.maps(flat["maps"]) if map_features is None else map_features
+        fused = self.fusion(torch.cat([maps, ego, neighbours], dim=-1))
         return fused.view(*dims, -1)
 
     def step(self, x: Tensor, hidden: Tensor, start: Tensor) -> Tensor:
@@ -116,14 +124,17 @@ class RecurrentTrunk(nn.Module):
         hidden = torch.where(start[:, None], torch.zeros_like(hidden), hidden)
         return self.gru(x, hidden)
 
-    def forward(self, obs: dict, hidden: Tensor, episode_start: Tensor) -> tuple[Tensor, Tensor]:
-        hidden = self.step(self.encode(obs, lead=1), hidden, episode_start.bool())
+    def forward(
+        self, obs: dict, hidden: Tensor, episode_start: Tensor, map_features: Tensor | None = None
+    ) -> tuple[Tensor, Tensor]:
+        x = self.encode(obs, lead=1, map_features=map_features)
+        hidden = self.step(x, hidden, episode_start.bool())
         return self.norm(hidden), hidden
 
     def forward_sequence(
-        self, obs_seq: dict, hidden0: Tensor, starts: Tensor
+        self, obs_seq: dict, hidden0: Tensor, starts: Tensor, map_features: Tensor | None = None
     ) -> tuple[Tensor, Tensor]:
-        x = self.encode(obs_seq, lead=2)
+        x = self.encode(obs_seq, lead=2, map_features=map_features)
         starts, hidden, outputs = starts.bool(), hidden0, []
         for t in range(x.shape[0]):
             hidden = self.step(x[t], hidden, starts[t])

@@ -15,8 +15,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from coopuq import checks
+from coopuq.models.sogmp import DECODERS
+from coopuq.rl.decisions import check_interval
 from coopuq.rl.lagrange import LagrangeConfig
 from coopuq.rl.observations import ObservationConfig
+from coopuq.rl.teacher import TeacherConfig
 
 ALGORITHMS = ("mappo", "mappo_lag")
 OBSERVATIONS = ("perception", "prediction", "uncertainty")
@@ -82,9 +85,14 @@ class PolicyConfig:
     uncertainty_input: str = "channels"  # channels (the paper) | added (the authors' code)
     samples: int = 4  # M forecasts per robot-step (the authors: 8)
     delay: int = 0  # message delay in steps during training (evaluation: 0 and 2)
+    # the decoder of the predictor in the loop (None: predictor.decoder, Table I's); the
+    # direct one is 5x cheaper per forecast (its own cached predictor, trained when missing)
+    decoder: str | None = None
 
     def __post_init__(self):
         checks.choice("policy.obs", self.obs, OBSERVATIONS)
+        if self.decoder is not None:
+            checks.choice("policy.decoder", self.decoder, DECODERS)
         checks.flag("policy.uncertainty_fusion", self.uncertainty_fusion)
         if self.uncertainty_fusion and self.obs != "uncertainty":
             raise ValueError(
@@ -133,7 +141,12 @@ class RLConfig:
     """
 
     scenario: str = "train"  # conf/scenario/<name>.yaml
-    max_steps: int | None = None  # episode length override (steps; the scenario's: 40 s)
+    max_steps: int | None = None  # episode length override (world steps; the scenario's: 40 s)
+    # the policy acts every k world steps of 0.1 s (coopuq.rl.decisions); rollout, chunk,
+    # total_env_steps and gamma count decisions. 1: ours until now; the authors' Unity: 2
+    decision_interval: int = 1
+    # behaviour cloning of a planner before RL (coopuq.rl.teacher); the paper: none
+    teacher: TeacherConfig = field(default_factory=TeacherConfig)
     num_envs: int = 8
     workers: int = field(default=0, metadata={"artifact": False})  # env processes (0: inline)
     rollout: int = 128  # steps per environment per iteration
@@ -151,6 +164,7 @@ class RLConfig:
     eval_seed: int = field(default=10_000, metadata={"artifact": False})  # not a training seed
 
     def __post_init__(self):
+        check_interval("rl.decision_interval", self.decision_interval)
         checks.integer("rl.num_envs", self.num_envs, minimum=1)
         checks.integer("rl.workers", self.workers, minimum=0)
         checks.integer("rl.rollout", self.rollout, minimum=1)

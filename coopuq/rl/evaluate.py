@@ -21,6 +21,7 @@ import torch
 
 from coopuq.models.cooperative import CooperativePredictor
 from coopuq.models.policy import Actor
+from coopuq.rl.decisions import DecisionStepper, decision_env
 from coopuq.rl.observations import PolicyObservations
 from coopuq.rl.step_batch import StepBatch
 from coopuq.rl.train import flat
@@ -117,36 +118,43 @@ def policy_episodes(
     ]
     todo = [list(range(e, episodes, num_envs)) for e in range(num_envs)]
     r_n, agents = env.num_robots, [f"robot_{i}" for i in range(env.num_robots)]
+    k = setup.rl.decision_interval
+    env = decision_env(env, k)
     venv = VectorEnv(env, num_envs, seed=seed, workers=workers, episode_seeds=queues)
     observer = PolicyObservations(
-        setup.observation, env, num_envs, setup.fusion, predictor, seed=seed
+        setup.observation, env, num_envs, setup.fusion, predictor, seed=seed, decision_interval=k
     )
     done: dict[int, EpisodeRecord] = {}
     traces: list[_Trace | None] = [None] * num_envs
+
+    def world_step(batch: StepBatch, stepped: np.ndarray, running: np.ndarray) -> None:
+        """Every world step of the envs that moved: the trajectories are kept at 10 Hz."""
+        for e in np.flatnonzero(stepped):
+            trace = traces[e]
+            if trace is None or batch.episode_start[e, 0]:
+                continue
+            trace.add(batch, e, running[e])
+            if batch.env_done[e]:
+                done[trace.index] = trace.record()
+                traces[e] = None
+                if on_episode is not None:
+                    on_episode(done[trace.index])
+
+    stepper = DecisionStepper(venv, k, observer.push, world_step)
     try:
         batch = venv.reset()
+        observer.push(batch)
         hidden = actor.initial_hidden(num_envs * r_n)
         while len(done) < episodes:
             for e in np.flatnonzero(batch.episode_start[:, 0]):
                 traces[e] = _Trace(todo[e].pop(0), agents, env.dt) if todo[e] else None
                 if traces[e] is not None:
                     traces[e].add(batch, e, None)
-            observer.push(batch)
             x = flat(observer.build())
             starts = torch.as_tensor(batch.episode_start.reshape(-1))
             with torch.no_grad():
                 action, _, hidden = actor.act(x, hidden, starts, deterministic=True)
-            acted = batch.active
-            batch = venv.step(action.reshape(num_envs, r_n, -1).numpy())
-            for e, trace in enumerate(traces):
-                if trace is None or batch.episode_start[e, 0]:
-                    continue
-                trace.add(batch, e, acted[e])
-                if batch.env_done[e]:
-                    done[trace.index] = trace.record()
-                    traces[e] = None
-                    if on_episode is not None:
-                        on_episode(done[trace.index])
+            batch = stepper.step(action.reshape(num_envs, r_n, -1).numpy(), batch)
     finally:
         venv.close()
     return [done[k] for k in range(episodes)]
@@ -182,26 +190,37 @@ def record_episode(
     snapshot (`CoopNavEnv.world_state()`, T + 1) and robot `ego`'s forecast and uncertainty
     map at the last horizon step as the policy saw them at each snapshot ((T + 1, S, S), zero
     once the ego has left; None without a predictor): the frames of Fig. 5."""
+    k = setup.rl.decision_interval
+    env = decision_env(env, k)
     venv = VectorEnv(env, 1, seed=seed, episode_seeds=[[evaluation_seed(seed, episode)]])
-    observer = PolicyObservations(setup.observation, env, 1, setup.fusion, predictor, seed=seed)
+    observer = PolicyObservations(
+        setup.observation, env, 1, setup.fusion, predictor, seed=seed, decision_interval=k
+    )
     world = venv.local_env(0)
     states, forecast, uncertainty = [], [], []
+
+    def snapshot(obs: dict) -> None:
+        states.append(world.world_state())
+        if "pred" in obs:  # the forecast of the last decision, held until the next one
+            forecast.append(obs["pred"][0, ego, -1].cpu().numpy())
+            uncertainty.append(obs["unc"][0, ego, -1].cpu().numpy())
+
     try:
         batch = venv.reset()
+        observer.push(batch)
         hidden = actor.initial_hidden(env.num_robots)
-        while True:
-            states.append(world.world_state())
-            observer.push(batch)
-            obs = observer.build()
-            if "pred" in obs:
-                forecast.append(obs["pred"][0, ego, -1].cpu().numpy())
-                uncertainty.append(obs["unc"][0, ego, -1].cpu().numpy())
-            if batch.env_done[0]:
-                break
+        obs = observer.build()
+        snapshot(obs)
+        stepper = DecisionStepper(venv, k, observer.push, lambda *_: snapshot(obs))
+        while not batch.env_done[0]:
             starts = torch.as_tensor(batch.episode_start.reshape(-1))
             with torch.no_grad():
                 action, _, hidden = actor.act(flat(obs), hidden, starts, deterministic=True)
-            batch = venv.step(action.reshape(1, env.num_robots, -1).numpy())
+            batch = stepper.step(action.reshape(1, env.num_robots, -1).numpy(), batch)
+            obs = observer.build()
+            if "pred" in obs and forecast:  # the last world step shows the new forecast
+                forecast[-1] = obs["pred"][0, ego, -1].cpu().numpy()
+                uncertainty[-1] = obs["unc"][0, ego, -1].cpu().numpy()
     finally:
         venv.close()
     if not forecast:

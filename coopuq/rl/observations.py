@@ -129,9 +129,11 @@ class PolicyObservations:
     seed: the windows' generators (noise) and the predictor's samples: forward n runs with
     `torch.manual_seed(SeedSequence([seed, n]))` inside `torch.random.fork_rng`, so the
     samples depend on (seed, n) alone and the global torch generator (the policy's) is left
-    as it was. With a predictor, call `build` after every `push` (the robots send a forecast
-    every step). runtime: how the backbone runs (`coopuq.rl.runtime`: channels_last, eager or
-    compile; the same computation up to float rounding).
+    as it was. `push` takes every world step; `build` is called at each decision (every
+    `decision_interval` world steps, coopuq.rl.decisions), where the robots forecast and send
+    their forecasts, so the message delay of shared forecasts counts decisions (delay / k).
+    runtime: how the backbone runs (`coopuq.rl.runtime`: channels_last, eager or compile;
+    the same computation up to float rounding).
     """
 
     def __init__(
@@ -143,8 +145,14 @@ class PolicyObservations:
         predictor: CooperativePredictor | None = None,
         seed: int = 0,
         runtime: str = "channels_last",
+        decision_interval: int = 1,
     ):
         _check(cfg, fusion, predictor)
+        if cfg.delay % decision_interval:
+            raise ValueError(
+                f"the message delay ({cfg.delay} world steps) must be a multiple of "
+                f"rl.decision_interval ({decision_interval}): forecasts are sent once a decision"
+            )
         self.cfg, self.env_config, self.fusion, self.predictor = cfg, env_config, fusion, predictor
         past, future = (predictor.cfg.past, predictor.cfg.future) if predictor else (5, 5)
         sharing = predictor is not None and predictor.shares_forecasts
@@ -152,7 +160,7 @@ class PolicyObservations:
             SharedForecasts(
                 num_envs,
                 env_config.num_robots,
-                cfg.delay,
+                cfg.delay // decision_interval,
                 env_config.comm_radius,
                 env_config.max_neighbors,
             )
@@ -182,22 +190,22 @@ class PolicyObservations:
         self.device = next(predictor.parameters()).device if predictor else torch.device("cpu")
         self.backbone = None if predictor is None else backbone_runner(predictor.backbone, runtime)
         self._last: StepBatch | None = None
-        self._built = True
+        self._begins = np.zeros(num_envs, bool)  # episodes begun since the last build()
         # seconds spent so far, for benchmarks: windows and maps ("grids"), the forward
         self.timings = {"grids": 0.0, "predictor": 0.0}
 
     # -- feeding ---------------------------------------------------------------------------------
-    def push(self, batch: StepBatch) -> None:
-        """One step of the vector env (after its reset or step)."""
+    def push(self, batch: StepBatch, envs: np.ndarray | None = None) -> None:
+        """One world step of the vector env (after its reset or step); envs (E,) bool: only
+        these envs moved in it (coopuq.rl.decisions holds the others), default all."""
         start = time.perf_counter()
         if batch.num_envs != self.buffer.num_envs or batch.num_robots != self.buffer.num_robots:
             raise ValueError(
                 f"batch has {batch.num_envs} envs × {batch.num_robots} robots, expected "
                 f"{self.buffer.num_envs} × {self.buffer.num_robots}"
             )
-        if self.shared is not None and not self._built:
-            raise RuntimeError("call build() after every push(): each step's forecasts are sent")
-        begins = batch.episode_start.any(axis=1)
+        moved = np.ones(batch.num_envs, bool) if envs is None else np.asarray(envs, bool)
+        begins = batch.episode_start.any(axis=1) & moved
         starts = np.flatnonzero(begins)
         if len(starts):
             self.buffer.reset(starts)
@@ -205,10 +213,13 @@ class PolicyObservations:
                 self.buffer.push(
                     batch.scans[starts], batch.poses[starts], batch.observed[starts], starts
                 )
-        self.buffer.push(batch.scans, batch.poses, batch.observed)
-        if self.shared is not None:
-            self.shared.update(begins, batch.poses, batch.observed)
-        self._last, self._built = batch, False
+        if moved.all():
+            self.buffer.push(batch.scans, batch.poses, batch.observed)
+        elif moved.any():
+            idx = np.flatnonzero(moved)
+            self.buffer.push(batch.scans[idx], batch.poses[idx], batch.observed[idx], idx)
+        self._begins |= begins  # forecasts are sent once per decision, at build()
+        self._last = batch
         self.timings["grids"] += time.perf_counter() - start
 
     # -- the observation ---------------------------------------------------------------------------
@@ -221,6 +232,9 @@ class PolicyObservations:
         if batch is None:
             raise RuntimeError("push a StepBatch before build()")
         start = time.perf_counter()
+        if self.shared is not None:  # the robots send their forecasts once per decision
+            self.shared.update(self._begins, batch.poses, batch.observed)
+        self._begins[:] = False
         windows = self.buffer.windows_batched()
         ready = windows["ready"]
         e_n, r_n = ready.shape
@@ -256,7 +270,6 @@ class PolicyObservations:
             out[key] = torch.from_numpy(np.ascontiguousarray(value, np.float32)).to(self.device)
         if numpy:
             out = {key: value.cpu().numpy() for key, value in out.items()}
-        self._built = True
         self.timings["grids"] += time.perf_counter() - start
         return out
 

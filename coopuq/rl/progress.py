@@ -36,9 +36,10 @@ COLUMNS = (
     "cost_value_loss",
     "lr",
     "agent_steps_per_s",
+    "robot_s_per_s",  # simulated robot-seconds per wall-second (agent-steps/s × k · dt)
     "wall_s",
 )
-TIMING = ("agent_steps_per_s", "wall_s")
+TIMING = ("agent_steps_per_s", "robot_s_per_s", "wall_s")
 _GOAL, _COLLISIONS = EVENTS.index(GOAL), [EVENTS.index(c) for c in COLLISIONS]
 
 

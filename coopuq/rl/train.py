@@ -16,6 +16,7 @@ uninterrupted one; the episodes cut there end as truncated and bootstrap from th
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections import defaultdict
@@ -33,6 +34,7 @@ from coopuq.rl.buffer import RolloutBuffer
 from coopuq.rl.checkpoint import load_training_state, save_policy, save_training_state
 from coopuq.rl.config import AlgoConfig, RLConfig
 from coopuq.rl.cost import CostConfig, prediction_cost
+from coopuq.rl.decisions import DecisionStepper, decision_env
 from coopuq.rl.lagrange import make_lagrangian
 from coopuq.rl.losses import (
     approx_kl,
@@ -46,6 +48,7 @@ from coopuq.rl.normalizer import ValueNormalizer
 from coopuq.rl.observations import ObservationConfig, PolicyObservations
 from coopuq.rl.progress import EpisodeTracker, ProgressLog, plot_learning_curves
 from coopuq.rl.returns import gae, normalize_advantages
+from coopuq.rl.teacher import warm_start
 from coopuq.rl.vector_env import VectorEnv
 from coopuq.sim.scenarios import EnvConfig
 
@@ -116,20 +119,34 @@ def segment_seed(seed: int, iteration: int) -> int:
     return int(np.random.SeedSequence([seed, iteration]).generate_state(1)[0])
 
 
-def ppo_update(actor, critic, opts, buffer, algo: AlgoConfig, lam: float, iteration: int):
-    """algo.epochs passes of minibatched recurrent-chunk updates; returns mean statistics."""
+def ppo_update(
+    actor, critic, opts, buffer, algo: AlgoConfig, lam: float, iteration: int, actor_too=True
+):
+    """algo.epochs passes of minibatched recurrent-chunk updates; returns mean statistics.
+
+    With a shared map encoder (`net.share_encoder`) it runs once per minibatch and the sum of
+    both losses trains it. actor_too=False steps the critics only (their warm-up on a
+    warm-started policy's rollouts: the actor and a shared encoder stay as they are)."""
     stats = defaultdict(list)
+    shared = critic.shares_maps
     for _ in range(algo.epochs):
         for mb in buffer.minibatches(algo.chunk, algo.minibatches):
             valid = mb.valid.float()
-            log_probs, entropy = actor.evaluate(mb.obs, mb.actor_hidden, mb.starts, mb.actions)
+            features = None
+            if shared:
+                features = actor.trunk.map_features(mb.obs, lead=2)
+                if not actor_too:
+                    features = features.detach()
+            log_probs, entropy = actor.evaluate(
+                mb.obs, mb.actor_hidden, mb.starts, mb.actions, features
+            )
             advantage = mb.advantages
             if algo.constrained:
                 advantage = lagrangian_advantage(mb.advantages, mb.cost_advantages, lam)
             policy_loss = clipped_surrogate(log_probs, mb.log_probs, advantage, algo.clip, valid)
             entropy_mean = masked_mean(entropy, valid)
             actor_loss = policy_loss - algo.entropy * entropy_mean
-            values, _ = critic.values_sequence(mb.obs, mb.critic_hidden, mb.starts)
+            values, _ = critic.values_sequence(mb.obs, mb.critic_hidden, mb.starts, features)
             clip = algo.clip if algo.value_clip else math.inf
             v_loss = value_loss(
                 values["reward"], mb.values, mb.returns, clip, algo.huber_delta, valid
@@ -141,10 +158,19 @@ def ppo_update(actor, critic, opts, buffer, algo: AlgoConfig, lam: float, iterat
                 )
             critic_loss = algo.value_coef * (v_loss + c_loss)
             check_finite(iteration, policy_loss=actor_loss, value_loss=critic_loss)
-            for opt, loss, net in ((opts[0], actor_loss, actor), (opts[1], critic_loss, critic)):
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                nn.utils.clip_grad_norm_(net.parameters(), algo.max_grad_norm)
+            pairs = ((opts[0], actor_loss, actor), (opts[1], critic_loss, critic))
+            if not actor_too:
+                pairs = pairs[1:]
+            if shared:  # one backward: the encoder's gradient is the sum of both losses'
+                for opt, _, _ in pairs:
+                    opt.zero_grad(set_to_none=True)
+                sum(loss for _, loss, _ in pairs).backward()
+            for opt, loss, net in pairs:
+                if not shared:
+                    opt.zero_grad(set_to_none=True)
+                    loss.backward()
+                params = net.own_parameters() if net is critic else list(net.parameters())
+                nn.utils.clip_grad_norm_(params, algo.max_grad_norm)
                 opt.step()
             with torch.no_grad():
                 stats["policy_loss"].append(policy_loss.item())
@@ -156,6 +182,23 @@ def ppo_update(actor, critic, opts, buffer, algo: AlgoConfig, lam: float, iterat
                     clip_fraction(log_probs, mb.log_probs, algo.clip, valid)
                 )
     return {k: float(np.mean(v)) for k, v in stats.items()}
+
+
+def make_networks(net: PolicyNetConfig) -> tuple[Actor, Critic]:
+    """The actor and the reward + cost critic (sharing the actor's map encoder when
+    `net.share_encoder`)."""
+    actor = Actor(net)
+    shared = actor.trunk.maps if net.share_encoder else None
+    return actor, Critic(net, ("reward", "cost"), shared_maps=shared)
+
+
+def collect_step(actor, critic, x: dict, h_actor, h_critic, starts):
+    """One batched actor and critic forward while collecting (no gradients)."""
+    with torch.no_grad():
+        features = actor.trunk.map_features(x, lead=1) if critic.shares_maps else None
+        action, log_prob, next_h_actor = actor.act(x, h_actor, starts, map_features=features)
+        values, next_h_critic = critic.values(x, h_critic, starts, features)
+    return action, log_prob, values, next_h_actor, next_h_critic
 
 
 def compute_targets(buffer, last_values, last_cost_values, norms, algo: AlgoConfig) -> None:
@@ -210,13 +253,17 @@ def train_policy(
     out, ckpt_dir = Path(out_dir), Path(out_dir) / "checkpoints"
     out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(rl.seed)
-    actor, critic = Actor(setup.net), Critic(setup.net, ("reward", "cost"))
+    k = rl.decision_interval
+    env = decision_env(setup.env, k)
+    actor, critic = make_networks(setup.net)
     opts = (
         torch.optim.Adam(actor.parameters(), lr=algo.lr, eps=algo.adam_eps),
-        torch.optim.Adam(critic.parameters(), lr=algo.lr, eps=algo.adam_eps),
+        torch.optim.Adam(critic.own_parameters(), lr=algo.lr, eps=algo.adam_eps),
     )
     norms = (ValueNormalizer(), ValueNormalizer())
-    lagrangian = make_lagrangian(algo.lagrange)
+    # ε is per world step (0.1 s); a decision of k world steps costs k times as much (Δt = k·dt)
+    lagrange = dataclasses.replace(algo.lagrange, cost_limit=algo.lagrange.cost_limit * k)
+    lagrangian = make_lagrangian(lagrange)
     key = config_key if config_key is not None else {}
     start, resumed = 0, load_training_state(ckpt_dir, key)
     if resumed is not None:
@@ -237,6 +284,13 @@ def train_policy(
     venv = observer = None
     t_start, agent_steps_done = time.perf_counter(), 0
     timings = defaultdict(float)  # seconds per phase, for benchmarks/bench_rl.py
+    if resumed is None and rl.teacher.name != "none":  # behaviour cloning, then RL
+        warm = warm_start(actor, setup, env, predictor, out, timings)
+        torch.save(actor.state_dict(), out / "warm_start.pt")
+        state = training_state(actor, critic, opts, norms, lagrangian, 0)
+        save_training_state(ckpt_dir, 0, state, key)
+        print(f"warm start: {warm['summary']}")
+    critic_only = rl.teacher.critic_iterations if rl.teacher.name != "none" else 0
     bar = _progress_bar(rl, start, iterations)
     try:
         for it in range(start, iterations):
@@ -245,13 +299,14 @@ def train_policy(
                 if venv is not None:
                     venv.close()
                     timings["predictor"] += observer.timings.get("predictor", 0.0)
-                venv = VectorEnv(setup.env, e_n, seed=segment_seed(rl.seed, it), workers=rl.workers)
+                venv = VectorEnv(env, e_n, seed=segment_seed(rl.seed, it), workers=rl.workers)
                 batch = venv.reset()
                 observer = PolicyObservations(
-                    setup.observation, setup.env, e_n, setup.fusion, predictor,
-                    seed=segment_seed(rl.seed, it),
+                    setup.observation, env, e_n, setup.fusion, predictor,
+                    seed=segment_seed(rl.seed, it), decision_interval=k,
                 )  # fmt: skip
                 observer.push(batch)
+                stepper = DecisionStepper(venv, k, _timed(observer.push, timings))
                 obs = observer.build()
                 h_actor = torch.zeros(e_n * r_n, setup.net.gru_hidden)
                 h_critic = torch.zeros(e_n * r_n, setup.net.gru_hidden)
@@ -271,9 +326,9 @@ def train_policy(
                 valid = torch.as_tensor(batch.active.reshape(-1))
                 starts = torch.as_tensor(batch.episode_start.reshape(-1))
                 tick = time.perf_counter()
-                with torch.no_grad():
-                    action, log_prob, next_h_actor = actor.act(x, h_actor, starts)
-                    values, next_h_critic = critic.values(x, h_critic, starts)
+                action, log_prob, values, next_h_actor, next_h_critic = collect_step(
+                    actor, critic, x, h_actor, h_critic, starts
+                )
                 timings["policy"] += time.perf_counter() - tick
                 buffer.add_observation(
                     t, x, actions=action, log_probs=log_prob, values=values["reward"],
@@ -283,10 +338,10 @@ def train_policy(
                 h_actor, h_critic = next_h_actor, next_h_critic
                 acted = batch.active
                 tick = time.perf_counter()
-                batch = venv.step(action.reshape(e_n, r_n, -1).numpy())
+                pushed = timings["observation"]
+                batch = stepper.step(action.reshape(e_n, r_n, -1).numpy(), batch)
                 tock = time.perf_counter()
-                timings["simulation"] += tock - tick
-                observer.push(batch)
+                timings["simulation"] += tock - tick - (timings["observation"] - pushed)
                 obs = observer.build()
                 tick = time.perf_counter()
                 timings["observation"] += tick - tock
@@ -312,7 +367,9 @@ def train_policy(
             compute_targets(buffer, last["reward"], last["cost"], norms, algo)
             mean_cost = float(masked_mean(buffer.costs, buffer.valid.float()))
             lam = lagrangian.value if algo.constrained else 0.0
-            stats = ppo_update(actor, critic, opts, buffer, algo, lam, it)
+            stats = ppo_update(
+                actor, critic, opts, buffer, algo, lam, it, actor_too=it >= critic_only
+            )
             if algo.constrained:
                 lagrangian.update(mean_cost)
             timings["update"] += time.perf_counter() - tick
@@ -325,10 +382,11 @@ def train_policy(
                 **tracker.summary(),
                 "cost": mean_cost if predictor is not None or algo.constrained else math.nan,
                 "lambda": lagrangian.value if algo.constrained else math.nan,
-                "cost_limit": algo.lagrange.cost_limit if algo.constrained else math.nan,
+                "cost_limit": lagrange.cost_limit if algo.constrained else math.nan,
                 "lr": lr,
                 **stats,
                 "agent_steps_per_s": acted_steps / elapsed,
+                "robot_s_per_s": acted_steps * k * setup.env.dt / elapsed,
                 "wall_s": time.perf_counter() - t_start,
             }
             log.append(row)
@@ -367,6 +425,17 @@ def train_policy(
     }
 
 
+def _timed(push, timings: dict):
+    """push, its seconds added to timings["observation"] (the window buffer's share)."""
+
+    def timed(batch, envs):
+        tick = time.perf_counter()
+        push(batch, envs)
+        timings["observation"] += time.perf_counter() - tick
+
+    return timed
+
+
 def _fmt(value) -> str:
     return (
         "-" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.2f}"
@@ -375,7 +444,12 @@ def _fmt(value) -> str:
 
 def _title(setup: PolicySetup) -> str:
     fusion = "" if setup.fusion == "none" else f", {setup.fusion} fusion"
-    return f"{setup.algo.name}: {setup.observation.obs}{fusion} (seed {setup.rl.seed})"
+    k = setup.rl.decision_interval
+    teacher = "" if setup.rl.teacher.name == "none" else f", warm start: {setup.rl.teacher.name}"
+    return (
+        f"{setup.algo.name}: {setup.observation.obs}{fusion}, decisions every "
+        f"{k * setup.env.dt:.1f} s{teacher} (seed {setup.rl.seed})"
+    )
 
 
 def _wandb(rl: RLConfig, out: Path, config: dict):

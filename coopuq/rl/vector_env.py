@@ -91,9 +91,12 @@ class EnvBlock:
             self._reset(j)
         return self._batch()
 
-    def step(self, actions: np.ndarray) -> StepBatch:
-        """actions (count, R, 2); rows of robots that are not running are not read."""
+    def step(self, actions: np.ndarray, hold: np.ndarray | None = None) -> StepBatch:
+        """actions (count, R, 2); rows of robots that are not running are not read. Envs with
+        `hold` (count,) True are neither stepped nor reset: their rows stay as they were."""
         for j, env in enumerate(self.envs):
+            if hold is not None and hold[j]:
+                continue
             if self.needs_reset[j]:
                 self._reset(j)
                 continue
@@ -114,7 +117,7 @@ def _serve(conn, config: EnvConfig, seed: int, first: int, count: int, episode_s
             command, data = conn.recv()
             if command == "close":
                 break
-            conn.send(("ok", block.reset() if command == "reset" else block.step(data)))
+            conn.send(("ok", block.reset() if command == "reset" else block.step(*data)))
     except EOFError:  # the parent went away
         pass
     except Exception as error:  # noqa: BLE001 - every failure goes back to the parent
@@ -209,11 +212,18 @@ class VectorEnv:
         """Reset every env (a new episode from each env's own generator)."""
         return self._run("reset", None)
 
-    def step(self, actions) -> StepBatch:
-        """Step every env with actions (E, R, 2); envs done after the last call are reset."""
+    def step(self, actions, hold=None) -> StepBatch:
+        """Step every env with actions (E, R, 2); envs done after the last call are reset.
+        hold (E,) bool: envs left as they are this call (neither stepped nor reset; their rows
+        of the batch are those of their last step), for k world steps per decision
+        (coopuq.rl.decisions)."""
         if self._active is None:
             raise RuntimeError("call reset() before step()")
-        return self._run("step", self._check_actions(actions))
+        if hold is not None:
+            hold = np.asarray(hold)
+            if hold.shape != (self.num_envs,) or hold.dtype != bool:
+                raise ValueError(f"hold must be a bool array of shape ({self.num_envs},)")
+        return self._run("step", self._check_actions(actions), hold)
 
     def close(self) -> None:
         """Stop the workers (idempotent; also on errors and interrupts)."""
@@ -267,23 +277,29 @@ class VectorEnv:
             raise ValueError(f"actions[{e}, {r}] (an active robot) is not finite: {raw[e, r]}")
         return raw
 
-    def _run(self, command: str, actions: np.ndarray | None) -> StepBatch:
+    def _run(self, command: str, actions: np.ndarray | None, hold=None) -> StepBatch:
         if self._local is None and not self._conns:
             raise RuntimeError("the VectorEnv is closed")
         try:
             if self._local is not None:
-                batch = self._local.reset() if command == "reset" else self._local.step(actions)
+                batch = (
+                    self._local.reset() if command == "reset" else self._local.step(actions, hold)
+                )
             else:
-                batch = StepBatch.concatenate(self._exchange(command, actions))
+                batch = StepBatch.concatenate(self._exchange(command, actions, hold))
         except BaseException:
             self.close()
             raise
         self._active = batch.active
         return batch
 
-    def _exchange(self, command: str, actions: np.ndarray | None) -> list[StepBatch]:
+    def _exchange(self, command: str, actions: np.ndarray | None, hold=None) -> list[StepBatch]:
         for conn, (first, count) in zip(self._conns, self._blocks, strict=True):
-            conn.send((command, None if actions is None else actions[first : first + count]))
+            part = None
+            if actions is not None:
+                block_hold = None if hold is None else hold[first : first + count]
+                part = (actions[first : first + count], block_hold)
+            conn.send((command, part))
         parts = []
         for w, (conn, proc) in enumerate(zip(self._conns, self._procs, strict=True)):
             try:
