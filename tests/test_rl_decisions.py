@@ -6,9 +6,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 
 from coopuq.jobs.config import compose
 from coopuq.jobs.policy import setup_for
+from coopuq.rl.config import predictor_device
 from coopuq.rl.decisions import DecisionStepper, decision_env
 from coopuq.rl.observations import ObservationConfig, PolicyObservations
 from coopuq.rl.vector_env import VectorEnv, env_seed
@@ -102,6 +104,8 @@ def test_the_cost_and_its_limit_count_the_decision_time():
         ("rl.teacher.rounds=0", "rl.teacher.rounds must be a positive integer"),
         ("rl.teacher.action_std=5", "rl.teacher.action_std must be at most 2 m/s"),
         ("net.share_encoder=maybe", "net.share_encoder"),
+        ("policy.runtime=onnx", "policy.runtime"),
+        ("rl.predictor_env_steps=0", "rl.predictor_env_steps must be a positive integer"),
     ],
 )
 def test_bad_new_options_are_refused_in_one_line(override, message):
@@ -110,8 +114,34 @@ def test_bad_new_options_are_refused_in_one_line(override, message):
     assert "\n" not in str(err.value)
 
 
+def test_the_predictor_budget_is_the_budget_of_methods_with_the_predictor_in_the_loop_only():
+    base = ["job=policy", "out_dir=/tmp/x", "rl.total_env_steps=900", "rl.predictor_env_steps=300"]
+    perception = setup_for(compose([*base, "policy=perception", "fusion=none"]))
+    coopuq = setup_for(compose([*base, "policy=coopuq", "fusion=early"]))
+    assert (perception.rl.total_env_steps, coopuq.rl.total_env_steps) == (900, 300)
+    unset = setup_for(
+        compose(
+            [
+                "job=policy",
+                "out_dir=/tmp/x",
+                "rl.total_env_steps=900",
+                "rl.predictor_env_steps=null",
+                "policy=coopuq",
+            ]
+        )
+    )
+    assert unset.rl.total_env_steps == 900
+
+
 def test_a_delay_that_is_not_a_whole_number_of_decisions_is_refused():
     env = load_scenario("train")
     with pytest.raises(ValueError, match="multiple of rl.decision_interval") as err:
         PolicyObservations(ObservationConfig(delay=3), env, 1, decision_interval=2)
     assert "\n" not in str(err.value)
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="this machine has a CUDA device")
+def test_a_cuda_predictor_without_cuda_is_one_line_and_auto_falls_back_to_the_cpu():
+    with pytest.raises(ValueError, match="rl.accelerator=cuda, but this PyTorch sees no CUDA"):
+        predictor_device("cuda")
+    assert predictor_device("auto") == torch.device("cpu")

@@ -83,7 +83,8 @@ def stages(cfg: RunConfig) -> list[tuple[str, str, RunConfig]]:
         predictor = dataclasses.replace(predictor, decoder=options.policy_decoder)
     budget = {}
     if options.policy_env_steps is not None:
-        budget = {"total_env_steps": options.policy_env_steps}
+        # one budget for every method here, the predictor's in the loop too
+        budget = {"total_env_steps": options.policy_env_steps, "predictor_env_steps": None}
 
     def add(name: str, job: str, **changes) -> None:
         changes.setdefault("navigate", navigate)

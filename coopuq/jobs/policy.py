@@ -31,7 +31,7 @@ from coopuq.models.policy import Actor
 from coopuq.pipeline.artifacts import ArtifactStore
 from coopuq.pipeline.recipes import Recipe, artifact_config
 from coopuq.rl.checkpoint import load_policy_state
-from coopuq.rl.config import PolicyConfig
+from coopuq.rl.config import PolicyConfig, predictor_device
 from coopuq.rl.evaluate import RATES, evaluate_policy
 from coopuq.rl.progress import read_rows
 from coopuq.rl.train import PolicySetup, train_policy
@@ -65,7 +65,10 @@ def setup_for(cfg: RunConfig) -> PolicySetup:
     net = dataclasses.replace(cfg.net, map_frames=frames, map_channels=channels)
     # eq. 12 is scaled by the decision's Δt = k·dt (coopuq.rl.decisions)
     cost = dataclasses.replace(cfg.cost, dt=env.dt * cfg.rl.decision_interval)
-    return PolicySetup(env, window, observation, net, cfg.algo, cost, cfg.rl, fusion, aggregate)
+    rl = cfg.rl
+    if policy.uses_predictor and rl.predictor_env_steps is not None:
+        rl = dataclasses.replace(rl, total_env_steps=rl.predictor_env_steps)
+    return PolicySetup(env, window, observation, net, cfg.algo, cost, rl, fusion, aggregate)
 
 
 def policy_recipe(setup: PolicySetup, policy: PolicyConfig, predictor_key: str | None, build):
@@ -91,7 +94,7 @@ def frozen_predictor(cfg: RunConfig, setup: PolicySetup) -> tuple[CooperativePre
     model = CooperativePredictor(predictor, setup.fusion, setup.aggregate)
     model.load_state_dict(trained.state_dict())
     model.eval().requires_grad_(False)
-    return model, ckpt.parent.name
+    return model.to(predictor_device(cfg.rl.accelerator)), ckpt.parent.name
 
 
 @dataclasses.dataclass

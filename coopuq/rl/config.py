@@ -14,6 +14,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import torch
+
 from coopuq import checks
 from coopuq.models.sogmp import DECODERS
 from coopuq.rl.decisions import check_interval
@@ -88,6 +90,9 @@ class PolicyConfig:
     # the decoder of the predictor in the loop (None: predictor.decoder, Table I's); the
     # direct one is 5x cheaper per forecast (its own cached predictor, trained when missing)
     decoder: str | None = None
+    # how the predictor's backbone runs in the loop (coopuq.rl.runtime): channels_last, eager
+    # or compile (inductor: about 1.6x on the demo predictor here, after a ~1 min compile)
+    runtime: str = "channels_last"
 
     def __post_init__(self):
         checks.choice("policy.obs", self.obs, OBSERVATIONS)
@@ -119,6 +124,7 @@ class PolicyConfig:
             uncertainty_input=self.uncertainty_input,
             samples=self.samples,
             delay=self.delay,
+            runtime=self.runtime,
         )
 
     @property
@@ -151,12 +157,17 @@ class RLConfig:
     workers: int = field(default=0, metadata={"artifact": False})  # env processes (0: inline)
     rollout: int = 128  # steps per environment per iteration
     total_env_steps: int = 100_000  # the budget: environment steps over all environments
+    # the budget of a method with the predictor in the loop, whose steps cost several times a
+    # perception step (None: total_env_steps); the demo preset sizes each to its wall time
+    predictor_env_steps: int | None = None
     checkpoint_every: int = 5  # iterations
     seed: int = 0  # training seed (envs, init, sampling); a multirun over it gives seeds
     max_time_s: float | None = field(default=None, metadata={"artifact": False})
     log: str = field(default="csv", metadata={"artifact": False})
     progress: bool = field(default=True, metadata={"artifact": False})
     plot: bool = field(default=True, metadata={"artifact": False})  # learning_curves.png
+    # where the frozen predictor in the loop runs: cpu | cuda | auto (cuda when available);
+    # the world, the policy's networks and the update stay on the CPU
     accelerator: str = field(default="cpu", metadata={"artifact": False})
     # after training: SR/CR/TR of the trained and the untrained policy on fresh episodes
     eval_episodes: int = field(default=0, metadata={"artifact": False})
@@ -169,6 +180,8 @@ class RLConfig:
         checks.integer("rl.workers", self.workers, minimum=0)
         checks.integer("rl.rollout", self.rollout, minimum=1)
         checks.integer("rl.total_env_steps", self.total_env_steps, minimum=1)
+        if self.predictor_env_steps is not None:
+            checks.integer("rl.predictor_env_steps", self.predictor_env_steps, minimum=1)
         checks.integer("rl.checkpoint_every", self.checkpoint_every, minimum=1)
         checks.integer("rl.seed", self.seed, minimum=0)
         if self.max_steps is not None:
@@ -186,3 +199,14 @@ class RLConfig:
     def iterations(self) -> int:
         per_iteration = self.num_envs * self.rollout
         return max(1, -(-self.total_env_steps // per_iteration))
+
+
+def predictor_device(accelerator: str) -> torch.device:
+    """The device of `rl.accelerator` (cpu | cuda | auto); cuda must be available."""
+    cuda = torch.cuda.is_available()
+    if accelerator == "cuda" and not cuda:
+        raise ValueError(
+            "rl.accelerator=cuda, but this PyTorch sees no CUDA device "
+            f"(torch {torch.__version__}; a CPU build?): use rl.accelerator=cpu or auto"
+        )
+    return torch.device("cuda" if accelerator != "cpu" and cuda else "cpu")

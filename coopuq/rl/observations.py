@@ -42,7 +42,7 @@ from coopuq.models.warp import warp_to_ego
 from coopuq.perception.config import WindowConfig
 from coopuq.perception.online import OnlineWindows
 from coopuq.rl.forecasts import MESSAGES, SharedForecasts, predict_fused
-from coopuq.rl.runtime import backbone_runner
+from coopuq.rl.runtime import RUNTIMES, backbone_runner
 from coopuq.rl.step_batch import StepBatch
 from coopuq.sim.lidar import beam_angles
 from coopuq.sim.scenarios import EnvConfig
@@ -75,9 +75,11 @@ class ObservationConfig:
     samples: int = 4
     delay: int = 0
     messages: str = "shared"
+    runtime: str = "channels_last"  # how the predictor's backbone runs (coopuq.rl.runtime)
 
     def __post_init__(self):
         checks.choice("policy.obs", self.obs, OBSERVATIONS)
+        checks.choice("policy.runtime", self.runtime, RUNTIMES)
         checks.choice("policy.uncertainty_input", self.uncertainty_input, UNCERTAINTY_INPUTS)
         checks.integer("policy.samples", self.samples, minimum=1)
         checks.integer("policy.delay", self.delay, minimum=0)
@@ -133,7 +135,7 @@ class PolicyObservations:
     `decision_interval` world steps, coopuq.rl.decisions), where the robots forecast and send
     their forecasts, so the message delay of shared forecasts counts decisions (delay / k).
     runtime: how the backbone runs (`coopuq.rl.runtime`: channels_last, eager or compile;
-    the same computation up to float rounding).
+    the same computation up to float rounding); None: cfg.runtime (`policy.runtime`).
     """
 
     def __init__(
@@ -144,7 +146,7 @@ class PolicyObservations:
         fusion: str = "none",
         predictor: CooperativePredictor | None = None,
         seed: int = 0,
-        runtime: str = "channels_last",
+        runtime: str | None = None,
         decision_interval: int = 1,
     ):
         _check(cfg, fusion, predictor)
@@ -188,7 +190,11 @@ class PolicyObservations:
         )
         self.seed, self.forwards = int(seed), 0
         self.device = next(predictor.parameters()).device if predictor else torch.device("cpu")
-        self.backbone = None if predictor is None else backbone_runner(predictor.backbone, runtime)
+        self.backbone = (
+            None
+            if predictor is None
+            else backbone_runner(predictor.backbone, cfg.runtime if runtime is None else runtime)
+        )
         self._last: StepBatch | None = None
         self._begins = np.zeros(num_envs, bool)  # episodes begun since the last build()
         # seconds spent so far, for benchmarks: windows and maps ("grids"), the forward
@@ -226,7 +232,7 @@ class PolicyObservations:
     def build(self, numpy: bool = False) -> dict:
         """maps (E, R, T, C, S, S), ego (E, R, 4) (goal x, y, velocity forward, left; robot
         frame), neighbors (E, R, K, 8), neighbor_mask (E, R, K), and with a predictor pred, unc
-        (E, R, h, S, S); float32 torch tensors on the predictor's device (CPU without one), or
+        (E, R, h, S, S); float32 CPU torch tensors (the predictor runs on its own device), or
         numpy with numpy=True. Rows of robots not observed are zero."""
         batch = self._last
         if batch is None:
@@ -270,6 +276,8 @@ class PolicyObservations:
             out[key] = torch.from_numpy(np.ascontiguousarray(value, np.float32)).to(self.device)
         if numpy:
             out = {key: value.cpu().numpy() for key, value in out.items()}
+        elif self.device.type != "cpu":  # the policy's networks run on the CPU (rl.accelerator)
+            out = {key: value.cpu() for key, value in out.items()}
         self.timings["grids"] += time.perf_counter() - start
         return out
 
