@@ -133,7 +133,7 @@ def prepare(cfg: RunConfig) -> TrainedPolicy:
         predictor, predictor_key = frozen_predictor(cfg, setup)
     trained_as = {
         "net": dataclasses.asdict(setup.net),
-        "observation": dataclasses.asdict(setup.observation),
+        "observation": artifact_config(setup.observation),
         "fusion": setup.fusion,
         "aggregate": setup.aggregate,
         "predictor": predictor_key,

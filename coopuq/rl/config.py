@@ -159,7 +159,8 @@ class RLConfig:
     total_env_steps: int = 100_000  # the budget: environment steps over all environments
     # the budget of a method with the predictor in the loop, whose steps cost several times a
     # perception step (None: total_env_steps); the demo preset sizes each to its wall time
-    predictor_env_steps: int | None = None
+    # (setup_for puts it into total_env_steps, which is what the cache key holds)
+    predictor_env_steps: int | None = field(default=None, metadata={"artifact": False})
     checkpoint_every: int = 5  # iterations
     seed: int = 0  # training seed (envs, init, sampling); a multirun over it gives seeds
     max_time_s: float | None = field(default=None, metadata={"artifact": False})

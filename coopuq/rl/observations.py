@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import torch
@@ -75,7 +75,9 @@ class ObservationConfig:
     samples: int = 4
     delay: int = 0
     messages: str = "shared"
-    runtime: str = "channels_last"  # how the predictor's backbone runs (coopuq.rl.runtime)
+    # how the predictor's backbone runs (coopuq.rl.runtime); like `threads`, not part of what
+    # is trained: the same computation up to float rounding (compile draws its own normals)
+    runtime: str = field(default="channels_last", metadata={"artifact": False})
 
     def __post_init__(self):
         checks.choice("policy.obs", self.obs, OBSERVATIONS)
