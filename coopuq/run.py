@@ -3,18 +3,20 @@
 The composed config is typed (coopuq.jobs.config.RunConfig); `job=NAME` picks the job from
 coopuq.jobs.registry. An unknown option, a value of the wrong type or one a config dataclass
 refuses is one line on stderr, `coopuq: error: ...`, and exit status 2, before anything runs;
-Ctrl-C is one line and status 130.
+Ctrl-C is one line and status 130. The command line is checked first against a cached index
+of the options (coopuq.jobs.precheck), so a mistyped key is refused in about a second rather
+than after the seconds that importing torch, Lightning and the simulator take.
 """
 
 from __future__ import annotations
 
 import os
-import re
 import sys
 
 import hydra
 from omegaconf import DictConfig
 
+from coopuq.jobs.precheck import GROUP_CHOICE
 from coopuq.paths import config_dir
 
 HELP = ("--help", "-h")  # lists the jobs and the config groups, and composes no values
@@ -33,9 +35,16 @@ def register_configs(argv: list[str]) -> None:
         register()
 
 
-register_configs(sys.argv[1:])
+def precheck(argv: list[str]) -> None:
+    """Refuse what the command line alone shows is wrong, before the heavy imports."""
+    if any(arg in HELP for arg in argv):
+        return
+    from coopuq.jobs import option_index
+    from coopuq.jobs.precheck import check
 
-GROUP_CHOICE = re.compile(r"[A-Za-z0-9_-]+")
+    check(argv, option_index.load())
+
+
 FULL_ERROR = "HYDRA_FULL_ERROR"  # Hydra raises instead of printing its own report
 
 
@@ -105,6 +114,8 @@ def main() -> dict | None:
     wants_traceback = previous == "1"
     os.environ[FULL_ERROR] = "1"
     try:
+        precheck(sys.argv[1:])
+        register_configs(sys.argv[1:])
         return _hydra_main()
     except (HydraException, OmegaConfBaseException, ValueError) as err:
         if wants_traceback:

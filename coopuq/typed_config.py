@@ -15,6 +15,7 @@ read-only, so a schema's nodes are made writable before they are stored (`writab
 
 from __future__ import annotations
 
+import difflib
 import re
 from dataclasses import fields, is_dataclass
 
@@ -82,6 +83,12 @@ def _qualified(message: str, path: str, cfg: DictConfig) -> str:
     return f"{node}: {message}"
 
 
+def did_you_mean(word: str, candidates, prefix: str = "") -> str:
+    """`did you mean X? ` for the candidate nearest to a mistyped `word` (difflib), or ''."""
+    found = difflib.get_close_matches(str(word), [str(c) for c in candidates], n=1, cutoff=0.6)
+    return f"did you mean {prefix}{found[0]}? " if found else ""
+
+
 def _unknown_option(cfg: DictConfig, path: str = "") -> str | None:
     """The first key under `cfg` that its dataclass has no field for (`+train.bogus=1` adds
     one past the schema), as a one-line complaint; None if there is none."""
@@ -92,7 +99,8 @@ def _unknown_option(cfg: DictConfig, path: str = "") -> str | None:
     for key in cfg.keys():
         if key not in names:
             where = f"{path.rstrip('.')} takes" if path else "options are"
-            return f"unknown option {path}{key}; {where}: {', '.join(sorted(names))}"
+            hint = did_you_mean(key, names, path)
+            return f"unknown option {path}{key}; {hint}{where}: {', '.join(sorted(names))}"
         child = cfg._get_node(key)
         if isinstance(child, DictConfig) and (found := _unknown_option(child, f"{path}{key}.")):
             return found
@@ -145,7 +153,8 @@ def _omegaconf_line(err) -> str:
         schema = err.object_type
         valid = sorted(f.name for f in fields(schema)) if is_dataclass(schema) else []
         where = f"{parent} takes" if parent else "options are"
-        return f"unknown option {key}" + (f"; {where}: {', '.join(valid)}" if valid else "")
+        hint = did_you_mean(key.rpartition(".")[2], valid, f"{parent}." if parent else "")
+        return f"unknown option {key}" + (f"; {hint}{where}: {', '.join(valid)}" if valid else "")
     if message.startswith("Cannot convert 'dict'"):
         hint = SUBKEY_HINTS.get(key, "")
         return f"{key} is one value with no options below it{hint}"
@@ -157,11 +166,34 @@ def _omegaconf_line(err) -> str:
     return f"{key}: {message}" if key else message
 
 
+def override_error_line(text: str, err: BaseException) -> str:
+    """An override Hydra's grammar cannot parse, as one line that says how to write it
+    (Hydra's own report is the parser's token list and a link)."""
+    if "=" not in text and not text.startswith("~"):
+        key = text.lstrip("+")
+        return f"'{text}' is not an override: write {text}=VALUE (or ~{key} to delete the key)"
+    if text.rstrip().endswith(","):
+        return (
+            f"'{text}' ends with a comma: a sweep lists its values as KEY=A,B (with -m), "
+            "with a value after every comma"
+        )
+    if ",," in text:
+        return f"'{text}' has two commas in a row: a sweep lists its values as KEY=A,B (with -m)"
+    reason = str(getattr(err, "message", err)).split("See https://")[0]
+    reason = " ".join(reason.replace(f"Error parsing override '{text}'", "").split())
+    return (
+        f"cannot parse override '{text}' ({reason}); write KEY=VALUE, and quote a value with "
+        "spaces, brackets or commas: KEY='a, b'"
+    )
+
+
 def one_line(err: BaseException) -> str:
     """A config that does not compose (a Hydra or OmegaConf error), as one line naming the
     option or the config group."""
-    from hydra.errors import MissingConfigException
+    from hydra.errors import MissingConfigException, OverrideParseException
 
+    if isinstance(err, OverrideParseException):
+        return override_error_line(err.override, err)
     cause = err.__cause__
     if isinstance(err, OmegaConfBaseException):
         return _omegaconf_line(err)
@@ -170,5 +202,7 @@ def one_line(err: BaseException) -> str:
     text = str(err).strip()
     if isinstance(err, MissingConfigException) and err.options:
         first = text.splitlines()[0].removeprefix("In 'config': ")
-        return f"{first}; choose one of: {', '.join(sorted(err.options))}"
+        missing = re.search(r"Could not find '[^']*?([^/']+)'", first)
+        hint = did_you_mean(missing.group(1), err.options) if missing else ""
+        return f"{first}; {hint}choose one of: {', '.join(sorted(err.options))}"
     return " ".join(text.split())

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 from coopuq.jobs import episodes, navigate, paper, policy, predict
 from coopuq.rl.config import PolicyConfig
+from coopuq.typed_config import did_you_mean
 
 
 @dataclass(frozen=True)
@@ -70,7 +71,8 @@ JOBS: dict[str, Job] = {
 def job_named(name) -> Job:
     """The registered job `name`; anything else is a ValueError naming the known jobs."""
     if not isinstance(name, str) or name not in JOBS:
-        raise ValueError(f"unknown job {name!r}; known jobs: {', '.join(JOBS)}")
+        hint = did_you_mean(name, JOBS)
+        raise ValueError(f"unknown job {name!r}; {hint}known jobs: {', '.join(JOBS)}")
     return JOBS[name]
 
 
