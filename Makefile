@@ -2,11 +2,14 @@
 #   make demo     # venv + install + the whole paper (Table I, Table II, Fig. 3-5) at the default (demo) scale
 #   make test     # venv + install + the test suite
 #   make episode  # venv + install + simulate and render test-scenario episodes
-# TORCH picks the PyTorch build installed before the project (a CPU build by default);
+# TORCH is the PyTorch installed before the project, from TORCH_INDEX when set: PyPI's
+# torch on Linux x86-64 is the CUDA build (several GB of NVIDIA libraries); for the CPU-only
+# build: `make setup TORCH_INDEX=https://download.pytorch.org/whl/cpu` (README: PyTorch builds).
 # ARGS adds Hydra overrides, e.g. `make demo ARGS=scale=smoke`.
 PYTHON ?= python3
 VENV   ?= .venv
 TORCH  ?= torch==2.13.0
+TORCH_INDEX ?=
 ARGS   ?=
 PY      = $(VENV)/bin/python
 STAMP   = $(VENV)/.coopuq-installed
@@ -19,8 +22,8 @@ $(STAMP): pyproject.toml
 	@echo "setting up $(VENV): creating the virtual environment and upgrading pip ..."
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	@echo "setting up $(VENV): installing PyTorch ($(TORCH); pick another build with TORCH=...) ..."
-	$(PY) -m pip install --quiet "$(TORCH)"
+	@echo "setting up $(VENV): installing PyTorch ($(TORCH)$(if $(TORCH_INDEX), from $(TORCH_INDEX)); another build: TORCH_INDEX=...) ..."
+	$(PY) -m pip install --quiet "$(TORCH)" $(if $(TORCH_INDEX),--index-url "$(TORCH_INDEX)")
 	@echo "setting up $(VENV): installing coopuq and its dependencies (editable, with the dev tools) ..."
 	$(PY) -m pip install --quiet -e ".[dev]"
 	touch $(STAMP)

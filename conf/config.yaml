@@ -1,12 +1,16 @@
-# python -m coopuq.run [-m] [job=NAME] [GROUP=OPTION ...] [key=value ...]
-#   job=predict (default): Table I for one fusion mode: dataset (cached) -> predictor training
-#     (cached) -> evaluation -> metrics.json; `-m fusion=early,late,none` sweeps the modes and
-#     writes table1.{md,csv,tex} into the sweep directory when the multirun ends.
+# python -m coopuq.run [-m] [job=NAME] [GROUP=OPTION ...] [key=value ...]   (`coopuq --help`)
+#   job=paper (default): one fusion mode's whole pipeline: Table I's rows (job=predict), the
+#     mode's policies trained and evaluated (job=navigate), NavMesh with fusion=none;
+#     `-m fusion=early,late,none` (make demo) writes Table I, Table II, Fig. 3-5 when it ends.
+#   job=predict: Table I for one fusion mode: dataset (cached) -> predictor training (cached) ->
+#     evaluation -> metrics.json; `-m job=predict fusion=early,late,none` writes table1.*.
 #   job=episodes: simulate `scenario` episodes with `episodes.policy`, render the first, print
 #     every robot's events and the navigation statistics.
 #   job=policy: train a Table II method's policy (`policy=perception|prediction|
 #     cmarl_uncertainty|coopuq`, `fusion=none|late|early`) with MAPPO or MAPPO-Lagrangian;
 #     cached, resumable, writes progress.csv, learning_curves.png and metrics.json.
+#   job=navigate: evaluate a Table II method (trained first if not cached), NavMesh or ORCA on
+#     the test world and the three OOD worlds.
 # Every option is typed: the schema is coopuq.jobs.config.RunConfig, whose nodes are the
 # project's config dataclasses (EnvConfig, DatasetConfig, PredictorConfig, TrainConfig, ...);
 # an option not set in these files has the default written there. `coopuq --cfg job` prints

@@ -20,9 +20,12 @@ footer: |-
     coopuq --cfg job [overrides]     the composed config: every key you can override
     coopuq --hydra-help              Hydra's own options (launchers, sweepers, logging)
 
-  Outputs: runs/<date>/<time>/ (one job), runs/multirun/<date>/<time>/ (a sweep);
-  datasets and checkpoints are cached in cache_dir (runs/cache), keyed by the config fields that
-  define them (not workers, logging or devices).
+  Outputs: one job writes runs/<date>/<time>/ (metrics.json, .hydra/ with the config). A sweep
+  (-m) writes runs/multirun/<date>/<time>/: one <n>-<job>-<fusion>/ per job, and when it ends,
+  from its predict jobs table1.{md,csv,tex} and fig4.png, from its navigate jobs (job=paper
+  runs both) table2.{md,csv,tex}, fig3.png and fig5.gif. Datasets and checkpoints are cached in
+  cache_dir (runs/cache), keyed by the config fields that define them (not workers, logging or
+  devices).
   More: README.md, docs/conventions.md.
 template: |-
   ${hydra.help.header}
@@ -51,7 +54,9 @@ template: |-
     scale      a preset of sizes for every group: smoke (seconds), demo (default, minutes), cpu, paper
     fusion     the predictor's cooperation: none, early (default), late, middle
     scenario   the simulated world of job=episodes: test (default), train, unseen_layouts, ...
-    experiment a whole run: table1 (the fusion sweep over the paper's three test seeds)
+    experiment a whole run: table1 (job=predict over the paper's three test seeds), table2
+               (job=navigate: fusion x method x seed, a sweep of its own), paper (the paper's
+               sizes: scale=paper, three training seeds, 1,000 episodes per seed and world)
     dataset    the predictor dataset (its world: scenario@dataset.env=NAME, default train)
     predictor  the SOGMP++ widths: smoke, demo, paper (set by scale)
     train      the predictor's training (train.max_steps=, train.lr=, ...)
