@@ -6,7 +6,13 @@ import pytest
 from matplotlib.image import AxesImage
 from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 
-from coopuq.report.fig4_panel import Fig4Column, fig4_figure
+from coopuq.report.fig4_panel import (
+    FUSED_UNCERTAINTY,
+    OWN_UNCERTAINTY,
+    Fig4Column,
+    fig4_figure,
+    uncertainty_meaning,
+)
 
 SIZE, RES = 64, 0.1
 
@@ -25,8 +31,8 @@ def figure():
         Fig4Column("ground truth", "occupancy", [ahead, ahead]),
         Fig4Column("no cooperation", "occupancy", grids(0.3)),
         Fig4Column("early + uncertainty", "occupancy", grids(0.6)),
-        Fig4Column("uncertainty, none", "uncertainty", grids(0.2)),
-        Fig4Column("uncertainty, early", "uncertainty", grids(0.1)),
+        Fig4Column("uncertainty, none", "uncertainty", grids(0.2), OWN_UNCERTAINTY),
+        Fig4Column("uncertainty, early", "uncertainty", grids(0.1), FUSED_UNCERTAINTY),
     ]
     fig = fig4_figure("past input at t", ahead, [0, 4], columns, RES, "test window 0")
     yield fig
@@ -37,13 +43,14 @@ def _images(fig):
     return [ax for ax in fig.axes if ax.images]
 
 
-def test_every_panel_holds_a_grid_and_two_colour_bars_carry_the_scales(figure):
+def test_every_panel_holds_a_grid_and_each_uncertainty_bar_names_its_quantity(figure):
     images = _images(figure)
     assert len(images) == 1 + 5 * 2  # the input, then 5 columns x 2 horizon steps
     bars = [ax for ax in figure.axes if ax not in images]
     assert [ax.get_ylabel() for ax in bars] == [
         "occupancy probability (0 free, 1 occupied)",
-        "uncertainty: entropy / ln 2 (eq. 9)",
+        "own uncertainty: entropy of the samples / ln 2 (eq. 9)",
+        "fused uncertainty across robots (eq. 11)",
     ]
     for ax in bars:
         assert ax.get_ylim() == (0.0, 1.0)
@@ -79,3 +86,37 @@ def test_cells_ahead_of_the_robot_are_drawn_right_of_it(figure):
 def test_a_column_of_unknown_kind_is_refused():
     with pytest.raises(ValueError, match="occupancy or uncertainty"):
         fig4_figure("in", grids(0)[0], [0], [Fig4Column("x", "other", grids(0)[:1])], RES, "t")
+
+
+def test_columns_showing_the_same_quantity_share_one_colour_bar():
+    import matplotlib.pyplot as plt
+
+    columns = [
+        Fig4Column("forecast", "occupancy", grids(0.5)),
+        Fig4Column("uncertainty, none", "uncertainty", grids(0.2)),
+        Fig4Column("uncertainty, middle", "uncertainty", grids(0.3), OWN_UNCERTAINTY),
+    ]
+    fig = fig4_figure("input", grids(0.0)[0], [0, 4], columns, RES, "t")
+    bars = [ax for ax in fig.axes if not ax.images]
+    assert [ax.get_ylabel() for ax in bars] == [
+        "occupancy probability (0 free, 1 occupied)",
+        OWN_UNCERTAINTY,
+    ]
+    plt.close(fig)
+
+
+@pytest.mark.parametrize(
+    "fusion, aggregate, meaning",
+    [
+        ("none", "none", OWN_UNCERTAINTY),  # eq. 9 of the ego's own samples
+        ("middle", "none", OWN_UNCERTAINTY),
+        ("early", "none", OWN_UNCERTAINTY),  # one early-fused forecast, its own samples
+        ("early", "uncertainty", FUSED_UNCERTAINTY),  # eq. 10-11 across robots
+        ("late", "uncertainty", FUSED_UNCERTAINTY),
+        ("late", "max", "entropy of the max-fused map / ln 2"),
+    ],
+)
+def test_the_uncertainty_label_follows_the_cooperative_predictor(fusion, aggregate, meaning):
+    """coopuq.models.cooperative: eq. 11 with aggregate=uncertainty; for max fusion the entropy
+    of the fused map; eq. 9 of the ego's samples in the single-forecast modes."""
+    assert uncertainty_meaning(fusion, aggregate) == meaning

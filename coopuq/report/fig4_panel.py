@@ -2,8 +2,10 @@
 
 Every grid is drawn in the ego frame at t, in metres: forward (+x) to the right, left (+y)
 up, as `imshow(grid, origin="lower")` shows `grid[row, col]` (docs/conventions.md); the ego
-robot is a red triangle at the origin pointing forward. Occupancy and uncertainty columns each
-get a colour bar with their value scale, every panel a 1 m scale bar.
+robot is a red triangle at the origin pointing forward. The occupancy columns share a colour
+bar; each run of uncertainty columns that show the same quantity gets its own, labelled with
+what that is (`uncertainty_meaning`: a robot's own entropy, eq. 9, or the fused uncertainty
+of eq. 11); every panel has a 1 m scale bar.
 """
 
 from __future__ import annotations
@@ -15,6 +17,21 @@ import numpy as np
 OCCUPANCY_CMAP = "gray_r"  # 0 free (white) .. 1 occupied (black)
 UNCERTAINTY_CMAP = "magma"
 SCALE_BAR_M = 1.0
+OWN_UNCERTAINTY = "own uncertainty: entropy of the samples / ln 2 (eq. 9)"
+FUSED_UNCERTAINTY = "fused uncertainty across robots (eq. 11)"
+MAX_FUSED_UNCERTAINTY = "entropy of the max-fused map / ln 2"
+OCCUPANCY_LABEL = "occupancy probability (0 free, 1 occupied)"
+
+
+def uncertainty_meaning(fusion: str, aggregate: str) -> str:
+    """What the `uncertainty` map of a CooperativePredictor(fusion, aggregate) is
+    (coopuq.models.cooperative): eq. 11 where forecasts are fused by their uncertainty, the
+    entropy of the fused map for max fusion, else the ego's own eq. 9."""
+    if fusion in ("early", "late") and aggregate == "uncertainty":
+        return FUSED_UNCERTAINTY
+    if fusion in ("early", "late") and aggregate == "max":
+        return MAX_FUSED_UNCERTAINTY
+    return OWN_UNCERTAINTY
 
 
 @dataclass(frozen=True)
@@ -24,6 +41,13 @@ class Fig4Column:
     title: str
     kind: str  # "occupancy" or "uncertainty": which colour scale
     grids: list[np.ndarray]
+    scale_label: str = ""  # the colour bar's label (default: by kind)
+
+    @property
+    def bar_label(self) -> str:
+        if self.scale_label:
+            return self.scale_label
+        return OCCUPANCY_LABEL if self.kind == "occupancy" else OWN_UNCERTAINTY
 
 
 def _scale_bar(ax, font_size: float) -> None:
@@ -69,7 +93,8 @@ def fig4_figure(
 ):
     """The Fig. 4 panel as a matplotlib Figure: the input at t (spanning the rows, with metre
     axes), then one column per entry of `columns` and one row per horizon step in `steps`
-    (0-based), occupancy columns before uncertainty columns, each group with its colour bar."""
+    (0-based), occupancy columns before uncertainty columns; consecutive columns of one kind
+    and one colour bar label share that bar."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -80,7 +105,12 @@ def fig4_figure(
     if len(occupancy) + len(uncertainty) != len(columns):
         raise ValueError(f"column kinds must be occupancy or uncertainty: {columns!r}")
     n = len(steps)
-    groups = [g for g in (occupancy, uncertainty) if g]
+    groups: list[list[Fig4Column]] = []
+    for c in occupancy + uncertainty:
+        if groups and (groups[-1][0].kind, groups[-1][0].bar_label) == (c.kind, c.bar_label):
+            groups[-1].append(c)
+        else:
+            groups.append([c])
     ratios = [float(n)]
     for g in groups:
         ratios += [1.0] * len(g) + [0.06]
@@ -100,12 +130,7 @@ def fig4_figure(
                 ax.set_xticks([])
                 ax.set_yticks([])
             col += 1
-        label = (
-            "occupancy probability (0 free, 1 occupied)"
-            if group[0].kind == "occupancy"
-            else "uncertainty: entropy / ln 2 (eq. 9)"
-        )
-        fig.colorbar(im, cax=fig.add_subplot(gs[:, col]), label=label)
+        fig.colorbar(im, cax=fig.add_subplot(gs[:, col]), label=group[0].bar_label)
         col += 1
     fig.suptitle(title, fontsize=10)
     return fig

@@ -14,7 +14,7 @@ from coopuq.jobs.predict import TRAINED_AS
 from coopuq.models.checkpoint import load_predictor
 from coopuq.models.cooperative import CooperativePredictor
 from coopuq.models.sogmp import PredictorConfig
-from coopuq.report.fig4_panel import Fig4Column, fig4_figure
+from coopuq.report.fig4_panel import Fig4Column, fig4_figure, uncertainty_meaning
 from coopuq.report.table1 import collect
 
 
@@ -71,15 +71,16 @@ def fig4(
     item = shared[k]
     steps = sorted({0, future - 1})
 
-    def column(title: str, kind: str, maps) -> Fig4Column:
-        return Fig4Column(title, kind, [np.asarray(maps[s]) for s in steps])
+    def column(title: str, kind: str, maps, *made_by: str) -> Fig4Column:
+        label = uncertainty_meaning(*made_by) if made_by else ""
+        return Fig4Column(title, kind, [np.asarray(maps[s]) for s in steps], label)
 
     columns = [
         column("ground truth", "occupancy", item["future"]),
         column("no cooperation", "occupancy", a["pred"][0]),
         column(f"{fusion} + {aggregate}", "occupancy", b["pred"][0]),
-        column("uncertainty, none", "uncertainty", a["uncertainty"][0]),
-        column(f"uncertainty, {fusion}", "uncertainty", b["uncertainty"][0]),
+        column("uncertainty, none", "uncertainty", a["uncertainty"][0], "none", "none"),
+        column(f"uncertainty, {fusion}", "uncertainty", b["uncertainty"][0], fusion, aggregate),
     ]
     s, e, i, t = (int(v) for v in item["index"])
     res = shared.cfg.resolution
