@@ -49,11 +49,17 @@ def test_fig3_is_the_same_bytes_for_the_same_metrics(reported):
     assert b"matplotlib" not in first  # no version (nor date) in the metadata
 
 
-def test_bars_are_pooled_rates_with_wilson_intervals_and_paper_markers(reported):
+@pytest.fixture(scope="module")
+def figure(reported):
     import matplotlib.pyplot as plt
 
-    table = rows(collect(reported, skipped=lambda line: None))
-    fig = fig3_figure(table)
+    fig = fig3_figure(rows(collect(reported, skipped=lambda line: None)))
+    yield fig
+    plt.close(fig)
+
+
+def test_bars_are_pooled_rates_with_wilson_intervals_and_paper_markers(figure):
+    fig = figure
     sr, cr = fig.axes
     # NavMesh x 4 scenarios, Prediction and ORCA (test only), CoopUQ x 4, in Table II's order
     heights = [round(p.get_height(), 9) for p in sr.patches]
@@ -67,19 +73,26 @@ def test_bars_are_pooled_rates_with_wilson_intervals_and_paper_markers(reported)
     assert segment[:, 1] == pytest.approx([ci.low, ci.high])
 
     # the paper's markers: NavMesh and Prediction in test, CoopUQ in all four scenarios
-    def markers(ax) -> list[float]:
-        return sorted(round(float(x.get_ydata()[0]), 4) for x in ax.lines if x.get_marker() == "D")
+    def markers(ax, marker: str = "D", face: str = "black") -> list[float]:
+        return sorted(
+            round(float(x.get_ydata()[0]), 4)
+            for x in ax.lines
+            if x.get_marker() == marker and x.get_markerfacecolor() == face
+        )
 
     dense, rushing = round(0.91 * 0.923, 4), round(0.91 * 0.967, 4)  # relative drops
-    assert markers(sr) == sorted([0.39, 0.78, 0.91, 0.87, dense, rushing])
-    cr_markers = markers(cr)
-    assert cr_markers == [0.06, 0.13, 0.19, 0.6]  # Table II's obs + npc + robot; dense crowd 0.13
+    assert markers(sr) == [0.39, 0.78, 0.91]  # Table II, in distribution
+    assert markers(sr, "D", "white") == [0.87]  # stated in the text: unseen layouts
+    assert markers(sr, "v") == sorted([dense, rushing])  # derived from the stated drops
+    drops = sorted(t.get_text() for t in sr.texts if "%" in t.get_text())
+    assert drops == ["−3.3 %", "−7.7 %"]
+    assert markers(cr) == [0.06, 0.19, 0.6]  # Table II's obs + npc + robot
+    assert markers(cr, "D", "white") == [0.13]  # the text's dense-crowd CR
     labels = [t.get_text() for t in fig.legends[0].get_texts()]
     assert labels[:4] == [
         SCENARIO_NAMES[s] for s in ("test", "unseen_layouts", "dense_crowd", "rushing")
     ]
     assert "Success rate" in sr.get_title() and "Collision rate" in cr.get_title()
-    plt.close(fig)
 
 
 def test_no_figure_without_navigate_jobs(tmp_path):
@@ -100,3 +113,22 @@ def test_python_m_coopuq_report_names_both_tables_in_its_help():
     r = subprocess.run(command, capture_output=True, text=True, timeout=60)
     assert r.returncode == 0 and r.stdout.startswith("usage: python -m coopuq.report")
     assert "Table II and Fig. 3" in r.stdout and "job=navigate" in r.stdout
+
+
+def test_zero_bars_differ_from_missing_ones_and_no_band_is_left_under_the_legend(figure):
+    fig = figure
+    sr, cr = fig.axes
+    # Prediction and ORCA ran only `test`: three "not run" slots each, in both panels
+    assert [t.get_text() for t in sr.texts].count("not run") == 6
+    assert [t.get_text() for t in cr.texts].count("not run") == 6
+    # their CRs are 0 (no collision in the fixtures): a visible base and a "0" each
+    zero_bars = [p for p in cr.patches if p.get_height() == 0]
+    assert len(zero_bars) == 2
+    assert [t.get_text() for t in cr.texts].count("0") == 2
+    bases = [ln for ln in cr.lines if ln.get_linewidth() == 4]
+    assert len(bases) == 2 and all(list(ln.get_ydata()) == [0.0, 0.0] for ln in bases)
+    fig.canvas.draw()
+    to_figure = fig.transFigure.inverted()
+    legend = fig.legends[0].get_window_extent().transformed(to_figure)
+    top = sr.get_tightbbox(fig.canvas.get_renderer()).transformed(to_figure)
+    assert 0 <= legend.y0 - top.y1 < 0.02  # the SR panel's title sits right under the legend

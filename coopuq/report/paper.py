@@ -11,7 +11,7 @@ persistence baseline and no middle fusion.
 `TABLE2_COLUMNS`), parsed once from the table as printed; `TABLE2_NAMES` / `TABLE2_ORDER` its
 row names and order, ORCA (ours, not the paper's) beneath. `FIG3`: (method, fusion) ->
 scenario -> {"SR", "CR"}, the values behind Fig. 3 that Table II and the text give (how each
-is derived: `_fig3_paper`).
+is derived: `_fig3_paper`; those derived from a relative drop: `FIG3_SR_DROPS`).
 """
 
 from __future__ import annotations
@@ -146,13 +146,20 @@ def _fig3_paper() -> dict[tuple[str, str], dict[str, dict[str, float]]]:
         key: {"test": {"SR": row["SR"][0], "CR": sum(row[m][0] for m in COLLISION_KINDS)}}
         for key, row in TABLE2.items()
     }
-    coopuq, cmarl_none = ("coopuq", "early"), ("cmarl_uncertainty", "none")
+    coopuq = ("coopuq", "early")
     out[coopuq]["unseen_layouts"] = {"SR": 0.87}
-    out[coopuq]["dense_crowd"] = {"SR": _dropped(coopuq, 0.077), "CR": 0.13}
-    out[coopuq]["rushing"] = {"SR": _dropped(coopuq, 0.033)}
-    out[cmarl_none]["dense_crowd"] = {"SR": _dropped(cmarl_none, 0.24)}
+    out[coopuq]["dense_crowd"] = {"CR": 0.13}
     out[("cmarl_uncertainty", "early")]["dense_crowd"] = {"CR": 0.22}
+    for key, drops in FIG3_SR_DROPS.items():
+        for scenario, drop in drops.items():
+            out[key].setdefault(scenario, {})["SR"] = _dropped(key, drop)
     return out
 
 
+# The out-of-distribution SRs the paper states only as relative drops from Table II's SR:
+# (method, fusion) -> scenario -> the drop (0.077: 7.7 %). Fig. 3 marks these apart.
+FIG3_SR_DROPS = {
+    ("coopuq", "early"): {"dense_crowd": 0.077, "rushing": 0.033},
+    ("cmarl_uncertainty", "none"): {"dense_crowd": 0.24},
+}
 FIG3 = _fig3_paper()
