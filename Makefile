@@ -14,7 +14,7 @@ ARGS   ?=
 PY      = $(VENV)/bin/python
 STAMP   = $(VENV)/.coopuq-installed
 
-.PHONY: setup demo episode test test-all lint bench bench-calibration clean
+.PHONY: setup demo episode test test-all lint bench-quick bench bench-calibration clean
 
 setup: $(STAMP)
 
@@ -45,17 +45,24 @@ lint: setup
 	$(VENV)/bin/ruff check coopuq tests benchmarks
 	$(VENV)/bin/ruff format --check coopuq tests benchmarks
 
-bench: setup
-	$(PY) benchmarks/bench_env.py
-	$(PY) benchmarks/bench_lidar.py
-	$(PY) benchmarks/bench_ogm.py
-	$(PY) benchmarks/bench_data.py
-	$(PY) benchmarks/bench_predictor.py
-	$(PY) benchmarks/bench_policy_net.py
-	$(PY) benchmarks/bench_rl_observations.py
-	$(PY) benchmarks/bench_rl.py --threads 1
-	$(PY) benchmarks/bench_rl.py --threads 1 --method coopuq --decoder direct
-	$(PY) benchmarks/bench_navigate.py
+# Each benchmark prints its own numbers, then the wall time it took (measured on the 2-core
+# machine under load: bench-quick about 1 min; README: Quickstart).
+timed = @start=$$(date +%s); $(PY) benchmarks/$(1) || exit $$?; \
+	echo "bench    benchmarks/$(1): $$(( $$(date +%s) - start )) s"
+
+bench-quick: setup  # the kernels: simulator, LiDAR, grids, data loading
+	$(call timed,bench_env.py)
+	$(call timed,bench_lidar.py)
+	$(call timed,bench_ogm.py)
+	$(call timed,bench_data.py)
+
+bench: bench-quick  # + the networks, the observations, the RL loop and the evaluation
+	$(call timed,bench_predictor.py)
+	$(call timed,bench_policy_net.py)
+	$(call timed,bench_rl_observations.py)
+	$(call timed,bench_rl.py --threads 1)
+	$(call timed,bench_rl.py --threads 1 --method coopuq --decoder direct)
+	$(call timed,bench_navigate.py)
 
 bench-calibration: setup  # the NavMesh row and stand-still hit rate per scenario (~25 min)
 	$(PY) benchmarks/bench_calibration.py --factors --factor-episodes 100
