@@ -260,3 +260,55 @@ def test_palette_keeps_fixed_colours_and_maps_each_colour_to_its_nearest_entry()
     brute = ((frame[:, :, None, :] - palette[None, None].astype(int)) ** 2).sum(-1).argmin(-1)
     assert np.array_equal(np.asarray(mapped), brute)  # first entry on ties, like argmin
     assert np.asarray(mapped.convert("RGB"))[-1].tolist() == [[255, 255, 255]] * 50
+
+
+def test_default_frames_have_12_px_text_and_the_renderers_key(long_states):
+    from coopuq.report.fig5 import SIZE_PX
+    from coopuq.sim.render_legend import LEGEND_MIN_PX
+
+    frames = Fig5Frames(plain(long_states), with_maps(long_states))
+    assert frames.size_px == SIZE_PX >= LEGEND_MIN_PX  # the world views carry their key
+    assert frames.layout.font_px >= 12 and frames.layout.panel.font_px >= 12
+
+
+def test_outcomes_stay_above_the_world_view_and_the_key_line_has_a_1_m_bar(long_states):
+    frames = Fig5Frames(plain(long_states), with_maps(long_states), SIZE)
+    lay = frames.layout
+    frame = np.asarray(frames.image(3)).astype(int)
+    ink = np.abs(frame - 255).sum(axis=-1) > 0
+    right_of_world = lay.margin + lay.world_column + 1
+    for row in (0, 1):  # the outcome lines (after the title line): nothing over the panels
+        top = lay.row_top(row) + lay.line_px
+        assert not ink[top : lay.content_top(row), right_of_world:].any(), row
+    # the key line's scale bar: a horizontal run as long as 1 m of the world view
+    origin, unit = world_to_pixel(long_states[0], np.array([[0.0, 0.0], [1.0, 0.0]]), SIZE)
+    metre = unit[1] - origin[1]
+    y = round(lay.key_centre_y)
+    runs = np.flatnonzero(np.diff(np.concatenate([[0], ink[y].astype(int), [0]])))
+    lengths = runs[1::2] - runs[::2]
+    assert np.any(np.abs(lengths - metre) <= 2), (lengths, metre)
+    assert lay.key_centre_y + lay.line_px / 2 <= lay.height
+
+
+def test_each_uncertainty_bar_says_what_its_map_is(long_states):
+    from coopuq.report.fig4_panel import FUSED_UNCERTAINTY, OWN_UNCERTAINTY
+    from coopuq.report.fig5_sweep import uncertainty_label
+
+    assert uncertainty_label(("cmarl_uncertainty", "none")) == OWN_UNCERTAINTY
+    assert uncertainty_label(("coopuq", "early")) == FUSED_UNCERTAINTY
+    assert uncertainty_label(("coopuq", "late")) == FUSED_UNCERTAINTY
+    own = with_maps(long_states)
+    assert own.uncertainty_label == OWN_UNCERTAINTY  # the default
+    fused = EpisodeFrames(
+        "CoopUQ", long_states, own.forecast, own.uncertainty, EXTENT,
+        uncertainty_label=FUSED_UNCERTAINTY,
+    )  # fmt: skip
+    a = np.asarray(Fig5Frames(own, own, SIZE).image(0)).astype(int)
+    b = np.asarray(Fig5Frames(own, fused, SIZE).image(0)).astype(int)
+    rows, cols = np.nonzero(np.abs(a - b).sum(axis=-1))
+    lay = Fig5Frames(own, own, SIZE).layout
+    _, _, grid_right, _ = lay.grid_box(1, 1)
+    # only the bottom row's uncertainty bar label differs: right of its bar, within the row
+    assert rows.min() >= lay.content_top(1) and cols.min() > grid_right + lay.panel.bar_width
+    with pytest.raises(ValueError, match="EpisodeFrames.uncertainty_label must be"):
+        EpisodeFrames("x", long_states, None, None, EXTENT, uncertainty_label=" ")

@@ -1,19 +1,23 @@
 """The paper's Fig. 5 as an animation: one test episode under two policies, side by side.
 
 Two rows, one per episode (say no cooperation above, CoopUQ below). Each row has a header
-(the episode's title and every robot's outcome so far, in the robot's colour), the world as
-`coopuq.sim.render` draws it (with the time and step), then the ego robot's forecast and its
-uncertainty map in the ego frame (`coopuq.report.fig5_panels`: titles, metre axes, colour
-bars). Where the policy predicts, the world view also outlines the ego grid's footprint, so
-the panels can be placed in the arena. Episodes of different lengths: the shorter one holds its
+(the episode's title, then every robot's outcome so far in the robot's colour, above the
+world view they describe), the world as `coopuq.sim.render` draws it (with the time and step,
+and from its 480 px default the renderer's key to robots, pedestrians, goals and obstacles),
+then the ego robot's forecast and its uncertainty map in the ego frame
+(`coopuq.report.fig5_panels`: titles, metre axes, colour bars saying what each map is).
+Where the policy predicts, the world view also outlines the ego grid's footprint, so the
+panels can be placed in the arena; a key line at the bottom names that outline and gives a
+1 m scale bar of the world views. Episodes of different lengths: the shorter one holds its
 last frame (its header says so) until the longer one ends, so the animation has
 max(T) + 1 frames. Written as GIF (Pillow, every frame on one palette made by
 `coopuq.report.gif_palette`) or MP4 (imageio-ffmpeg, ``pip install coopuq[video]``) through
 `coopuq.io.atomic_write`; the same input gives the same bytes.
 
-Cost at the default 360 px on the 2-core machine: about 80 ms a frame (drawing, palette,
-encoding), 15 s for a 188-step test episode with 64 x 64 maps; Pillow holds the paletted
-frames (about 1 MB each, 240 MB there) until the GIF is written.
+Cost at the default 480 px (12 px text): 1.5x the time and bytes of 360 px (9 px text; a
+61-frame GIF of 64 x 64 maps took 1.9 s against 1.25 s a frame and 13.7 against 9.4 MB on the
+2-core machine under heavy load; 360 px took about 80 ms a frame there when quiet). Pillow
+holds the paletted frames (1526 x 1162, 1.8 MB each) until the GIF is written.
 """
 
 from __future__ import annotations
@@ -77,8 +81,11 @@ from coopuq.sim.render_draw import (
 __all__ = ["EpisodeFrames", "Fig5Frames", "Fig5Layout", "fig5_frame", "write_fig5"]
 
 MIN_SIZE_PX = 96
+SIZE_PX = 480  # the renderer's size from which its text is 12 px and its key is drawn
 SUFFIXES = (".gif", ".mp4")
 HELD_NOTE = "episode over: last frame held"
+SCALE_BAR_M = 1.0
+FOOTPRINT_KEY = "robot {ego}'s grid: the area its two panels show"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -102,11 +109,13 @@ class Fig5Layout:
     margin: int
     line_px: int  # one text line of the row header
     header_lines: int
+    note_line: int  # 1 when the held note gets a line of its own (beside the title it would
+    # reach past the world column, over the forecast panel), else 0
     row_px: int  # the height of the world view and the panels
     world_px: tuple[tuple[int, int], tuple[int, int]]  # (width, height) of each row's world
     world_column: int  # width of the world column (the wider of the two)
     panel: PanelLayout
-    columns: int  # outcome labels per header line
+    columns: int  # outcome labels per header line, within the world column
 
     def row_top(self, row: int) -> int:
         return self.margin + row * (self.header_lines * self.line_px + self.row_px + self.margin)
@@ -133,6 +142,11 @@ class Fig5Layout:
         x, y = self.panel_left(index), self.content_top(row)
         return l + x, t + y, r + x, b + y
 
+    @property
+    def key_centre_y(self) -> float:
+        """Output y of the key line's centre, below the second row."""
+        return self.row_top(2) + self.line_px / 2
+
 
 def _even(n: int) -> int:
     return n + n % 2  # H.264 (yuv420p) needs even sides; GIFs get the same size
@@ -150,12 +164,15 @@ def _layout(episodes: tuple[EpisodeFrames, EpisodeFrames], size_px: int) -> Fig5
     panel = panel_layout(row_px, font_px)
     width = margin + world_column + 2 * (margin + panel.width) + margin
     robots = max(ep.robot_count() for ep in episodes)
-    columns = max(1, (width - 2 * margin) // _outcome_cell_px(robots, font_px))
-    header_lines = 1 + math.ceil(robots / columns)
+    columns = max(1, world_column // _outcome_cell_px(robots, font_px))
+    font = text_font(font_px)
+    widest = max(font.getlength(_held_title(ep.title)) for ep in episodes)
+    note_line = int(widest > world_column)
+    header_lines = 1 + note_line + math.ceil(robots / columns)
     line_px = round(1.4 * font_px)
-    height = margin + 2 * (header_lines * line_px + row_px + margin)
+    height = margin + 2 * (header_lines * line_px + row_px + margin) + line_px + margin
     return Fig5Layout(
-        _even(width), _even(height), font_px, margin, line_px, header_lines, row_px,
+        _even(width), _even(height), font_px, margin, line_px, header_lines, note_line, row_px,
         (sizes[0], sizes[1]), world_column, panel, columns,
     )  # fmt: skip
 
@@ -199,29 +216,73 @@ def _world(ep: EpisodeFrames, index: int, size_px: int, expect: tuple[int, int])
     return img
 
 
+def _held_title(title: str) -> str:
+    return f"{title}   ({HELD_NOTE})"
+
+
 def _header(
     img: Image.Image, lay: Fig5Layout, row: int, ep: EpisodeFrames, index: int, held: bool
 ) -> None:
-    """The row's title line (with a note while the episode holds its last frame) and each
-    robot's outcome so far, in columns, in the robot's colour."""
+    """The row's title line, a note while the episode holds its last frame (beside the
+    title, or below it where the two would pass the world column), and each robot's outcome
+    so far, in columns above the world view, in the robot's colour."""
     draw = ImageDraw.Draw(img)
     font = text_font(lay.font_px)
     top = lay.row_top(row)
-    title = f"{ep.title}   ({HELD_NOTE})" if held else ep.title
-    draw.text((lay.margin, top + lay.line_px / 2), title, fill=TEXT_COLOR, font=font, anchor="lm")
+    lines = [ep.title]
+    if held and lay.note_line:
+        lines.append(f"({HELD_NOTE})")
+    elif held:
+        lines = [_held_title(ep.title)]
+    for k, text in enumerate(lines):
+        xy = (lay.margin, top + (k + 0.5) * lay.line_px)
+        draw.text(xy, text, fill=TEXT_COLOR, font=font, anchor="lm")
     state = ep.states[index]
-    cell = (lay.width - 2 * lay.margin) // lay.columns
+    cell = lay.world_column // lay.columns
+    first = 1 + lay.note_line
     for i in range(ep.robot_count()):
         line, column = divmod(i, lay.columns)
-        xy = (lay.margin + column * cell, top + (line + 1.5) * lay.line_px)
+        xy = (lay.margin + column * cell, top + (first + line + 0.5) * lay.line_px)
         label = robot_label(i, ep.ego, outcome(state, i))
         draw.text(xy, label, fill=blend(robot_color(i), (0, 0, 0), 0.3), font=font, anchor="lm")
+
+
+def _metre_px(ep: EpisodeFrames, size_px: int) -> float:
+    """Output pixels per metre of the episode's world view."""
+    (_, c0), (_, c1) = world_to_pixel(ep.states[0], [[0.0, 0.0], [SCALE_BAR_M, 0.0]], size_px)
+    return float(c1 - c0) / SCALE_BAR_M
+
+
+def _key(img: Image.Image, lay: Fig5Layout, ep: EpisodeFrames, size_px: int) -> None:
+    """The bottom line: a dashed square naming the ego grid's outline (where a row has maps)
+    and a 1 m scale bar at the world views' scale (both rows show the same arena size)."""
+    draw = ImageDraw.Draw(img)
+    font = text_font(lay.font_px)
+    y = lay.key_centre_y
+    x = float(lay.margin)
+    half = lay.font_px * 0.45
+    if ep.has_maps:
+        color = blend(robot_color(ep.ego), (0, 0, 0), 0.2)
+        corners = [(x, y - half), (x + 2 * half, y - half), (x + 2 * half, y + half), (x, y + half)]
+        for k in range(4):
+            dashed_line(draw, corners[k], corners[(k + 1) % 4], max(2.0, half / 2), fill=color)
+        text = FOOTPRINT_KEY.format(ego=ep.ego)
+        x += 2 * half + lay.font_px / 2
+        draw.text((x, y), text, fill=TEXT_COLOR, font=font, anchor="lm")
+        x += font.getlength(text) + 2.5 * lay.font_px
+    bar = _metre_px(ep, size_px) * SCALE_BAR_M
+    tick = lay.font_px / 3
+    draw.line([(x, y), (x + bar, y)], fill=TEXT_COLOR, width=2)
+    for end in (x, x + bar):
+        draw.line([(end, y - tick), (end, y + tick)], fill=TEXT_COLOR, width=2)
+    label = f"{SCALE_BAR_M:g} m in the world views"
+    draw.text((x + bar + lay.font_px / 2, y), label, fill=TEXT_COLOR, font=font, anchor="lm")
 
 
 class Fig5Frames:
     """Renders Fig. 5's frames for two episodes (the layout and static parts built once)."""
 
-    def __init__(self, left: EpisodeFrames, right: EpisodeFrames, size_px: int = 360):
+    def __init__(self, left: EpisodeFrames, right: EpisodeFrames, size_px: int = SIZE_PX):
         for name, ep in (("left", left), ("right", right)):
             if not isinstance(ep, EpisodeFrames):
                 raise ValueError(f"fig5 {name} must be an EpisodeFrames, got {describe(ep)}")
@@ -238,7 +299,7 @@ class Fig5Frames:
         for ep in self.episodes:
             styles = (
                 occupancy_style(f"robot {ep.ego} forecast, last horizon step"),
-                uncertainty_style(f"robot {ep.ego} uncertainty", vmax),
+                uncertainty_style(f"robot {ep.ego} uncertainty", vmax, ep.uncertainty_label),
             )
             self._styles.append(styles)
             self._backgrounds.append(
@@ -275,13 +336,17 @@ class Fig5Frames:
                 )
                 canvas.paste(panel, (lay.panel_left(p), lay.content_top(row)))
             _header(canvas, lay, row, ep, index, held=k >= len(ep.states))
+        keyed = next((ep for ep in self.episodes if ep.has_maps), self.episodes[0])
+        _key(canvas, lay, keyed, self.size_px)
         return canvas
 
     def __iter__(self) -> Iterator[Image.Image]:
         return (self.image(k) for k in range(self.count))
 
 
-def fig5_frame(left: EpisodeFrames, right: EpisodeFrames, k: int, size_px: int = 360) -> np.ndarray:
+def fig5_frame(
+    left: EpisodeFrames, right: EpisodeFrames, k: int, size_px: int = SIZE_PX
+) -> np.ndarray:
     """Frame ``k`` of Fig. 5 as an (H, W, 3) uint8 array (for key frames and checks)."""
     return np.asarray(Fig5Frames(left, right, size_px).image(k))
 
@@ -331,7 +396,7 @@ def write_fig5(
     right: EpisodeFrames,
     path: str | os.PathLike[str],
     fps: int = 10,
-    size_px: int = 360,
+    size_px: int = SIZE_PX,
 ) -> Path:
     """Write Fig. 5 (``left`` episode in the top row, ``right`` below) as ``.gif`` or ``.mp4``.
 

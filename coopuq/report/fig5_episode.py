@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from coopuq.checks import describe, integer, real_number
+from coopuq.report.fig4_panel import OWN_UNCERTAINTY
 from coopuq.sim.render_scene import parse_scene
 
 
@@ -45,6 +46,8 @@ class EpisodeFrames:
     uncertainty: np.ndarray | None  # (T+1, H, W) >= 0: the ego's (fused) uncertainty map
     grid_extent_m: float  # the side of the ego-centred grid in metres
     ego: int = 0  # the robot whose maps are drawn
+    # what `uncertainty` is, the label of its colour bar (fig4_panel.uncertainty_meaning)
+    uncertainty_label: str = OWN_UNCERTAINTY
 
     def __post_init__(self) -> None:
         if not isinstance(self.title, str) or not self.title.strip():
@@ -62,6 +65,11 @@ class EpisodeFrames:
                 f"{describe(self.grid_extent_m)}"
             )
         self.grid_extent_m = extent
+        if not isinstance(self.uncertainty_label, str) or not self.uncertainty_label.strip():
+            raise ValueError(
+                "EpisodeFrames.uncertainty_label must be a non-empty string, got "
+                f"{self.uncertainty_label!r}"
+            )
         self.forecast = _maps("forecast", self.forecast, len(self.states), 1.0)
         self.uncertainty = _maps("uncertainty", self.uncertainty, len(self.states), None)
 

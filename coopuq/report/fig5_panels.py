@@ -42,8 +42,9 @@ def occupancy_style(title: str) -> MapStyle:
     return MapStyle(title, OCCUPANCY_CMAP, 1.0, "P(occupied)", "no forecast")
 
 
-def uncertainty_style(title: str, vmax: float) -> MapStyle:
-    return MapStyle(title, UNCERTAINTY_CMAP, vmax, "entropy / ln 2", "no uncertainty map")
+def uncertainty_style(title: str, vmax: float, meaning: str) -> MapStyle:
+    """``meaning``: what the map is (`coopuq.report.fig4_panel.uncertainty_meaning`)."""
+    return MapStyle(title, UNCERTAINTY_CMAP, vmax, meaning, "no uncertainty map")
 
 
 @lru_cache(maxsize=4)

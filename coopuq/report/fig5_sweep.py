@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from coopuq.report.fig4_panel import OWN_UNCERTAINTY, uncertainty_meaning
 from coopuq.report.fig5 import EpisodeFrames, write_fig5
 
 LEFT = (("cmarl_uncertainty", "none"), ("prediction", "none"), ("navmesh", "none"))
@@ -26,6 +27,14 @@ TITLES = {
     ("coopuq", "early"): "CoopUQ (early + uncertainty fusion)",
     ("coopuq", "late"): "late + uncertainty fusion",
 }
+# How each row's policy fuses forecasts (coopuq.rl.config.PolicyConfig.aggregate): CoopUQ by
+# uncertainty (its map is eq. 11's), the no-cooperation rows not at all (eq. 9 of the ego's own)
+AGGREGATES = {("coopuq", "early"): "uncertainty", ("coopuq", "late"): "uncertainty"}
+
+
+def uncertainty_label(key: tuple[str, str]) -> str:
+    """What the uncertainty map recorded by (method, fusion)'s policy is."""
+    return uncertainty_meaning(key[1], AGGREGATES.get(key, "none"))
 
 
 def recordings(sweep_dir: Path) -> dict[tuple[str, str], Path]:
@@ -58,7 +67,8 @@ def _arrays(value):
     return value
 
 
-def load_frames(directory: Path, title: str) -> EpisodeFrames:
+def load_frames(directory: Path, title: str, label: str = OWN_UNCERTAINTY) -> EpisodeFrames:
+    """The recorded episode; ``label`` says what its uncertainty map is."""
     data = json.loads((directory / "fig5_episode.json").read_text(encoding="utf-8"))
     states = []
     for st in data["states"]:
@@ -75,7 +85,7 @@ def load_frames(directory: Path, title: str) -> EpisodeFrames:
         with np.load(maps, allow_pickle=False) as z:
             forecast, uncertainty = z["forecast"], z["uncertainty"]
     extent = float(data.get("grid_extent_m") or 6.4)
-    return EpisodeFrames(title, states, forecast, uncertainty, extent)
+    return EpisodeFrames(title, states, forecast, uncertainty, extent, uncertainty_label=label)
 
 
 def fig5_from_sweep(sweep_dir: Path, fmt: str = "gif") -> Path | None:
@@ -85,5 +95,5 @@ def fig5_from_sweep(sweep_dir: Path, fmt: str = "gif") -> Path | None:
     right = next((k for k in RIGHT if k in found), None)
     if left is None or right is None:
         return None
-    frames = [load_frames(found[k], TITLES[k]) for k in (left, right)]
+    frames = [load_frames(found[k], TITLES[k], uncertainty_label(k)) for k in (left, right)]
     return write_fig5(frames[0], frames[1], Path(sweep_dir) / f"fig5.{fmt}")
