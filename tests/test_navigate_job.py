@@ -109,8 +109,31 @@ def test_a_baseline_pipeline_writes_table_ii_and_fig_3(tmp_path, monkeypatch):
         assert list(z["end_step"][0]) == [
             round(r["time"] / 0.1) for r in outcomes[0]
         ]  # the episode's own record of when each robot ended
+    assert metrics["policy_env_steps"] is None  # a baseline trains nothing
     assert (out / "table2.md").is_file() and (out / "fig3.png").is_file()
-    assert "NavMesh" in (out / "table2.md").read_text()
+    table2 = (out / "table2.md").read_text()
+    assert (
+        "NavMesh" in table2
+        and "**Table II** (the test scenario, in distribution) at scale `smoke`" in table2
+    )
+    assert "no learned policy in this table" in table2 and "episodes of 30 steps (3 s)" in table2
+
+
+def test_a_learned_policy_s_budget_and_curves_go_with_its_navigate_job(tmp_path):
+    from coopuq.jobs.navigate import _copy_curves, _trained_steps
+
+    policy_dir, out = tmp_path / "policy", tmp_path / "job"
+    policy_dir.mkdir(), out.mkdir()
+    assert _trained_steps(policy_dir) is None  # no progress.csv: not recorded
+    (policy_dir / "progress.csv").write_text("iteration,env_steps\n1,800\n2,1600.0\n3,2400\n")
+    assert _trained_steps(policy_dir) == 2400  # the last row's
+    (policy_dir / "progress.csv").write_text("iteration,env_steps\n1,garbage\n")
+    assert _trained_steps(policy_dir) is None
+    _copy_curves(policy_dir, out)
+    assert not (out / "learning_curves.png").exists()  # none to copy
+    (policy_dir / "learning_curves.png").write_bytes(b"\x89PNG curves")
+    _copy_curves(policy_dir, out)
+    assert (out / "learning_curves.png").read_bytes() == b"\x89PNG curves"
 
 
 @pytest.mark.parametrize(

@@ -11,6 +11,7 @@ import statistics
 import pytest
 from scipy.stats import binomtest
 
+from coopuq.report.markdown import cells
 from coopuq.report.paper import FIG3, TABLE2, TABLE2_COLUMNS, TABLE2_NAMES
 from coopuq.report.table2 import collect, rows, write_table2
 from tests.conftest import fixtures_dir
@@ -19,9 +20,13 @@ from tests.navigate_fixtures import EPISODES, job, scenario, sweep, write
 PAPER = fixtures_dir().parent / "paper"
 
 
-def md_row(md: str, start: str) -> list[str]:
-    (line,) = [x for x in md.splitlines() if x.startswith(start)]
-    return [c.strip() for c in line.strip("|").split("|")]
+def md_lines(md: str) -> list[str]:
+    return [x for x in md.splitlines() if x.startswith("|")]
+
+
+def md_row(md: str, first: str) -> list[str]:
+    (row,) = [cells(x) for x in md_lines(md) if cells(x)[0] == first]
+    return row
 
 
 @pytest.fixture
@@ -73,24 +78,25 @@ def test_rates_pool_their_counts_over_seeds_into_a_wilson_interval(written):
 def test_rows_follow_the_paper_with_ours_beside_the_paper(written):
     root, _, _ = written
     md = (root / "table2.md").read_text()
-    body = [x.split("|")[1].strip() for x in md.splitlines()[2:] if x.startswith("|")]
+    body = [cells(x)[0] for x in md_lines(md)[2:]]
     assert body == [
         "NavMesh",
         "Prediction",
         "CMARL with uncertainty fusion (CoopUQ)",
         "ORCA (privileged)",
     ]
-    coopuq = md_row(md, "| CMARL with uncertainty fusion (CoopUQ) |")
+    coopuq = md_row(md, "CMARL with uncertainty fusion (CoopUQ)")
     assert coopuq[1:4] == ["Early", "2", "0.65 ± 0.07 (0.91 ± 0.03)"]
     assert coopuq[5] == "0.15 ± 0.07 (0.02 ± 0.01)"  # CR npc: 3 of 30, then 6 of 30
     assert coopuq[8] == "11.50 ± 0.71 (9.32 ± 0.15)"  # NT
     # one seed: ± is the std across the robots (0.4, 0.4, 0.3), as the paper's
-    navmesh = md_row(md, "| NavMesh |")
+    navmesh = md_row(md, "NavMesh")
     assert navmesh[1:4] == ["No", "1", "0.37 ± 0.05 (0.39 ± 0.05)"]
     assert navmesh[4] == "0.00 (0.00)"  # CR obs: 0 of 30, the paper's 0.00 ± 0.00
-    # after an empty column, the metrics the paper lacks, without a paper figure
-    assert navmesh[11] == "" and navmesh[12:] == ["0.06 ± 0.01", "0.35 ± 0.05", "1.60 ± 0.08"]
-    orca = md_row(md, "| ORCA (privileged) |")
+    # right after the paper's columns, the metrics the paper lacks, without a paper figure
+    assert navmesh[11:] == ["0.06 ± 0.01", "0.35 ± 0.05", "1.60 ± 0.08"]
+    assert md_row(md, "Method")[10:] == ["AA (m/s²) ↓", "ITR ↓", "SD (m) ↑", "AA authors (m/s) ↓"]
+    orca = md_row(md, "ORCA (privileged)")
     assert orca[3] == "0.93 ± 0.05"  # no paper figure
     assert "the sample std across training seeds where Seeds ≥ 2" in md
     assert f"{EPISODES} episodes per training seed" in md and "evaluation seed 10000" in md
@@ -126,7 +132,7 @@ def test_bad_files_are_skipped_with_one_line_each(tmp_path):
     assert "seed must be an integer" in lines[0]
     assert str(too_many) in lines[1] and "scenarios.test.metrics.SR.count (31) exceeds" in lines[1]
     md = (tmp_path / "table2.md").read_text()
-    assert "Perception only" not in md and "| Prediction | Late |" in md
+    assert "Perception only" not in md and md_row(md, "Prediction")[1] == "Late"
 
 
 def test_the_sweep_callback_prints_table2_and_the_figure(tmp_path, monkeypatch, capsys):
@@ -200,3 +206,33 @@ def test_fig3_values_come_from_the_text():
     assert coopuq["rushing"]["SR"] == pytest.approx(0.91 * 0.967)
     assert FIG3[("cmarl_uncertainty", "none")]["dense_crowd"]["SR"] == pytest.approx(0.57)
     assert FIG3[("navmesh", "none")]["test"]["CR"] == pytest.approx(0.00 + 0.41 + 0.19)
+
+
+def test_markdown_states_scale_and_budget_first_and_lines_up_in_a_terminal(tmp_path):
+    root = sweep(tmp_path)
+    write(root, "learned", job("coopuq", "early", 2, {"test": scenario({})}, max_steps=200,
+                               policy_env_steps=2400))  # fmt: skip
+    write_table2(root, skipped=lambda line: None)
+    md = (root / "table2.md").read_text()
+    top = md.split("\n|")[0]
+    assert top.startswith("**Table II** (the test scenario, in distribution) at scale `smoke`")
+    assert "they are not results" in top  # smoke: a pipeline check
+    assert "learned policies trained for 2,400 environment steps" in top
+    assert "(the authors' code: 1.5 M)" in top
+    assert "episodes of 200 steps (20 s) per training seed" in top
+    table = md_lines(md)
+    assert len({len(x) for x in table}) == 1  # every line as long: the columns line up
+    bars = {tuple(i for i, ch in enumerate(x) if ch == "|") for x in table}
+    assert len(bars) == 1 and "|  |" not in md and "| |" not in md  # no blank column
+
+
+def test_learning_curves_of_learned_policies_are_copied_beside_table2(tmp_path):
+    root = sweep(tmp_path)
+    png = b"\x89PNG\r\n\x1a\n fake curves"
+    (root / "multirun" / "0-coopuq-early-seed0" / "learning_curves.png").write_bytes(png)
+    outside = tmp_path.parent / f"{tmp_path.name}-outside.png"
+    outside.write_bytes(b"not ours")
+    (root / "multirun" / "1-coopuq-early-seed1" / "learning_curves.png").symlink_to(outside)
+    paths = write_table2(root, skipped=lambda line: None)
+    assert [p.name for p in paths[3:]] == ["learning_curves_coopuq_early_seed0.png"]
+    assert (root / "learning_curves_coopuq_early_seed0.png").read_bytes() == png

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 
+from coopuq.report.markdown import cells
 from coopuq.report.table1 import rows, write_table1
 from coopuq.report.table1_formats import csv_text, latex, markdown
 
@@ -58,9 +59,11 @@ def sweep(tmp_path: Path, *jobs) -> Path:
     return tmp_path
 
 
-def md_row(md: str, start: str) -> list[str]:
-    (line,) = [x for x in md.splitlines() if x.startswith(start)]
-    return [c.strip() for c in line.strip("|").split("|")]
+def md_row(md: str, *first: str) -> list[str]:
+    """The cells of the one table row whose first cells are `first`."""
+    table = [cells(x) for x in md.splitlines() if x.startswith("|")]
+    (row_,) = [c for c in table if tuple(c[: len(first)]) == first]
+    return row_
 
 
 @pytest.fixture
@@ -89,9 +92,9 @@ def main_table(sweep_dir: Path) -> str:
 
 def test_cells_put_ours_beside_the_paper_with_the_paper_metric_definitions(new_schema):
     md = main_table(new_schema)
-    head = md_row(md, "| Method")
+    head = md_row(md, "Method")
     assert head[:6] == ["Method", "Cooperation", "h", "SSIM ↑", "SSIM 200 ms ↑", "SSIM noise ↑"]
-    early = dict(zip(head, md_row(md, "| Ours | Early fusion (direct) | 1 |"), strict=True))
+    early = dict(zip(head, md_row(md, "Ours", "Early fusion (direct)", "1"), strict=True))
     # paper definitions: ssim_authors, wmse_authors, iou_authors, with the paper's figures
     assert early["SSIM ↑"] == "0.81 (0.90)"
     assert early["SSIM 200 ms ↑"] == "0.80 (0.89)"
@@ -105,12 +108,12 @@ def test_cells_put_ours_beside_the_paper_with_the_paper_metric_definitions(new_s
         "0.21",
         "0.41",
     )
-    early5 = dict(zip(head, md_row(md, "| Ours | Early fusion (direct) | 5 |"), strict=True))
+    early5 = dict(zip(head, md_row(md, "Ours", "Early fusion (direct)", "5"), strict=True))
     assert early5["SSIM ↑"] == "0.76 (0.86)" and early5["WMSE ↓"] == "0.06"  # text: no WMSE
-    none1 = dict(zip(head, md_row(md, "| SOGMP++ | No cooperation (direct) | 1 |"), strict=True))
+    none1 = dict(zip(head, md_row(md, "SOGMP++", "No cooperation (direct)", "1"), strict=True))
     assert none1["SSIM ↑"] == "0.81 (0.73)" and none1["SSIM 200 ms ↑"] == "–"
     assert none1["MB/s ↓"] == "–"
-    persistence = md_row(md, "| Persistence | Last own grid held | 1 |")
+    persistence = md_row(md, "Persistence", "Last own grid held", "1")
     assert persistence[3] == "0.81"  # no paper figure for the baseline
 
 
@@ -137,17 +140,16 @@ def test_rows_are_ordered_baseline_first_and_split_by_decoder(new_schema):
 
 def test_legend_and_oracle_table(new_schema):
     md = (new_schema / "table1.md").read_text()
-    legend = md.split("\n\n")[1]
+    (legend,) = [b for b in md.split("\n\n") if b.startswith("- Cells")]
     assert "**ours (paper)**" in legend
     assert "Labels: `fused_scans`, fused future scans" in legend
     assert "`ssim_authors`" in legend and "`iou`" in legend and "[their min–max]" in legend
     assert "Decoder: named in each row" in legend
     assert "Scored on true occupancy (oracle labels), no delay:" in md
     oracle = md.split("Scored on true occupancy")[1]
-    head = md_row(oracle, "| Method")
-    (line,) = [x for x in oracle.splitlines() if x.startswith("| Ours | Early fusion (direct) | 1")]
-    cells = dict(zip(head, [c.strip() for c in line.strip("|").split("|")], strict=True))
-    assert cells["SSIM ↑"] == "0.71" and cells["SSIM local ↑"] == "0.51"
+    head = md_row(oracle, "Method")
+    early = dict(zip(head, md_row(oracle, "Ours", "Early fusion (direct)", "1"), strict=True))
+    assert early["SSIM ↑"] == "0.71" and early["SSIM local ↑"] == "0.51"
     assert "SOGMP++" not in oracle  # only rows with oracle scores
     tex = (new_schema / "table1_oracle.tex").read_text()
     assert r"Early fusion (direct) & 1 & 0.71 & 0.01 & 0.41 & 0.51 & 0.11 & 0.31 \\" in tex
@@ -198,8 +200,9 @@ def test_seeds_merge_into_mean_and_std_and_today_s_files_still_load():
     assert table[0]["ours"]["no_delay"]["ssim"][0] == pytest.approx(0.65)
     assert table[0]["ours"]["no_delay"]["ssim"][1] == pytest.approx(0.0707107, rel=1e-5)
     md = markdown(table)
-    assert "| SOGMP++ | No cooperation | 1 | – (0.73) | – | – | – (0.17) |" in md
-    assert "| 72.0 (79.6) | 0.65 ± 0.07 | 0.25 ± 0.07 | 0.45 ± 0.07 |" in md
+    none1 = md_row(md, "SOGMP++", "No cooperation", "1")
+    assert none1[3:7] == ["– (0.73)", "–", "–", "– (0.17)"]
+    assert none1[-4:] == ["72.0 (79.6)", "0.65 ± 0.07", "0.25 ± 0.07", "0.45 ± 0.07"]
     assert "Labels: `None`" not in md and "not recorded in metrics.json" in md
     assert "Decoder" not in md and "oracle" not in md
     assert "ssim_no_delay_std" in csv_text(table) and r"\toprule" in latex(table)
@@ -209,7 +212,7 @@ def test_one_seed_keeps_its_evaluation_std():
     variant = row("late", "max", None)
     variant["conditions"]["no_delay"] = block(std=0.02)
     (h1, _) = rows([job("late", variant)])
-    assert "| Ours | Late fusion (max) | 1 | 0.81 ± 0.02 (0.86) |" in markdown([h1])
+    assert md_row(markdown([h1]), "Ours", "Late fusion (max)", "1")[3] == "0.81 ± 0.02 (0.86)"
 
 
 def test_mixed_labels_are_named_in_each_row():
@@ -238,3 +241,46 @@ def test_a_stale_oracle_table_goes_when_the_jobs_have_none(tmp_path):
     sweep(tmp_path, job("none", row("none", "none", None, False)))
     assert [p.name for p in write_table1(tmp_path)] == ["table1.md", "table1.csv", "table1.tex"]
     assert not (tmp_path / "table1_oracle.tex").exists()
+
+
+MACHINE = {"cpu": "AMD EPYC 7B13", "cores": 2, "threads": 2, "device": "cpu"}
+
+
+def test_the_markdown_names_scale_budget_and_fps_hardware_first_and_lines_up(tmp_path):
+    train = {"steps": 500, "max_steps": 500}
+    extra = {"scale": "smoke", "train": train, "train_batch_size": 16, "eval_windows": 2000}
+    sweep(
+        tmp_path,
+        job("early", row("early", "none", None), machine=MACHINE, **extra),
+        job("none", row("none", "none", None, cooperative=False), machine=MACHINE, **extra),
+    )
+    write_table1(tmp_path)
+    md = (tmp_path / "table1.md").read_text()
+    top = md.split("\n|")[0]
+    assert top.startswith("**Table I** at scale `smoke` (sized for tests:")
+    assert "they are not results" in top  # so SSIM 0.01 (0.73) at smoke reads as what it is
+    assert "each predictor trained for 500 steps of 16 windows" in top
+    assert "up to 2,000 test windows per condition" in top
+    assert "FPS measured on: AMD EPYC 7B13, 2 cores, 2 torch threads, CPU." in top
+    main = [x for x in md.splitlines() if x.startswith("|")]  # no oracle table here
+    assert len({len(x) for x in main}) == 1  # padded: every line of the table as long
+    assert len({tuple(k for k, ch in enumerate(x) if ch == "|") for x in main}) == 1
+
+
+def test_files_without_the_header_fields_say_so():
+    from coopuq.report.table1 import setup
+    from coopuq.report.table1_formats import header
+
+    text = "\n".join(header(setup([job("none", row("none", "none", None, False))])))
+    assert "at scale not recorded." in text and "trained for not recorded steps" in text
+    assert "FPS measured on: hardware not recorded." in text
+
+
+def test_the_machine_is_read_from_cpuinfo(tmp_path):
+    from coopuq.machine import cpu_model, describe_machine
+
+    info = tmp_path / "cpuinfo"
+    info.write_text("processor\t: 0\nvendor_id\t: AuthenticAMD\nmodel name\t: AMD  EPYC 7B13\n")
+    assert cpu_model(info) == "AMD EPYC 7B13"
+    machine = describe_machine(3)
+    assert machine["threads"] == 3 and machine["cores"] >= 1 and machine["device"] == "cpu"

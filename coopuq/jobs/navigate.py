@@ -253,6 +253,26 @@ def not_a_table_ii_row(cfg: RunConfig, grid: bool | None = None) -> str | None:
     return None
 
 
+def _trained_steps(policy_dir: Path) -> int | None:
+    """The environment steps the policy trained for (its progress.csv's last row)."""
+    from coopuq.rl.progress import read_rows
+
+    try:
+        return int(float(read_rows(policy_dir / "progress.csv")[-1]["env_steps"]))
+    except (IndexError, KeyError, TypeError, ValueError, OSError):
+        return None  # not recorded: the table says so
+
+
+def _copy_curves(policy_dir: Path, out: Path) -> None:
+    """The policy's learning curves into the job's directory, where the sweep's report finds
+    them (coopuq.report.table2.copy_learning_curves)."""
+    from coopuq.io import write_bytes_atomic
+
+    curves = policy_dir / "learning_curves.png"
+    if curves.is_file() and not curves.is_symlink():
+        write_bytes_atomic(out / curves.name, curves.read_bytes())
+
+
 def run(cfg: RunConfig) -> dict:
     """Evaluate `cfg.policy` on every scenario; writes metrics.json into cfg.out_dir."""
     skip = not_a_table_ii_row(cfg)
@@ -271,6 +291,7 @@ def run(cfg: RunConfig) -> dict:
         trained = prepare(cfg)
         actor = trained.actor(cfg.rl.seed)
         setup = _with_delay(trained.setup, options.delay)
+        _copy_curves(trained.directory, out)
     fusion = "none" if trained is None else trained.setup.fusion
     results = {}
     for name in options.scenarios:
@@ -314,6 +335,7 @@ def run(cfg: RunConfig) -> dict:
         "delay": options.delay,
         "max_steps": options.max_steps,
         "policy": None if trained is None else str(trained.directory / "policy.pt"),
+        "policy_env_steps": None if trained is None else _trained_steps(trained.directory),
         "trained_now": bool(trained and trained.trained_now),
         "scenarios": results,
         "elapsed_s": time.perf_counter() - t0,

@@ -24,6 +24,7 @@ from coopuq.data.windows import WindowConfig
 from coopuq.io import write_json_atomic
 from coopuq.lit.evaluate import evaluate_metrics, measure_bandwidth, measure_fps
 from coopuq.lit.train import training_labels
+from coopuq.machine import describe_machine
 from coopuq.models.checkpoint import CHECKPOINT, load_predictor
 from coopuq.models.cooperative import CooperativePredictor
 from coopuq.models.persistence import PersistencePredictor
@@ -191,6 +192,10 @@ def run(cfg: RunConfig) -> dict:
         "evaluated_on": str(eval_root),
         "rows": rows,
         "train": train_info,
+        "train_batch_size": cfg.train.batch_size,
+        "eval_windows": cfg.eval.windows,
+        "scale": cfg.scale,
+        "machine": describe_machine(torch.get_num_threads()),  # behind the FPS column
         "dataset": str(ds_dir),
         "dataset_key": ds_key,
         "checkpoint": str(ckpt),

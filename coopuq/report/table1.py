@@ -199,6 +199,27 @@ def rows(jobs: list[dict]) -> list[dict]:
     return table
 
 
+def _distinct(values, kind: type) -> list:
+    """The distinct well-typed values (a garbled header field reads as not recorded)."""
+    return sorted({v for v in values if isinstance(v, kind) and not isinstance(v, bool)})
+
+
+def setup(jobs: list[dict]) -> dict:
+    """What the table's header states, each as the distinct values over the jobs: scales,
+    training steps and batch size of the predictors, test windows per condition and seed,
+    and the machines the FPS were measured on (`coopuq.machine`)."""
+    from coopuq.machine import machine_text
+
+    trains = [j.get("train") if isinstance(j.get("train"), dict) else {} for j in jobs]
+    return {
+        "scales": _distinct((j.get("scale") for j in jobs), str),
+        "steps": _distinct((t.get("steps") for t in trains), int),
+        "batch_sizes": _distinct((j.get("train_batch_size") for j in jobs), int),
+        "windows": _distinct((j.get("eval_windows") for j in jobs), int),
+        "machines": sorted({machine_text(j.get("machine")) for j in jobs}),
+    }
+
+
 def write_table1(sweep_dir: Path) -> list[Path]:
     """Write table1.{md,csv,tex} into `sweep_dir` (and table1_oracle.tex where rows have
     oracle scores); returns the paths (empty if the sweep has no prediction jobs)."""
@@ -216,7 +237,7 @@ def write_table1(sweep_dir: Path) -> list[Path]:
             f"({type(err).__name__}: {err})"
         ) from None
     files = [
-        ("table1.md", markdown(table)),
+        ("table1.md", markdown(table, setup(jobs))),
         ("table1.csv", csv_text(table)),
         ("table1.tex", latex(table)),
     ]

@@ -16,6 +16,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from coopuq.report import markdown as md
 from coopuq.report.table1 import CONDITIONS
 
 # Which of our metric keys computes each metric the paper reports. The paper's figures come
@@ -141,10 +142,30 @@ def _lead(r: dict) -> list[str]:
 
 def _md_table(table: list[dict], cols: list[Column]) -> list[str]:
     head = [*LEAD, *(c.header for c in cols)]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for r in table:
-        lines.append("| " + " | ".join([*_lead(r), *(c.cell(r) for c in cols)]) + " |")
-    return lines
+    return md.table(head, [[*_lead(r), *(c.cell(r) for c in cols)] for r in table])
+
+
+SMOKE_NOTE = " (sized for tests: its figures check that the pipeline runs, they are not results)"
+
+
+def scale_text(scales: list[str]) -> str:
+    text = md.listed(scales, lambda s: f"`{s}`", "not recorded")
+    return text + (SMOKE_NOTE if "smoke" in scales else "")
+
+
+def header(setup: dict) -> list[str]:
+    """The lines above the table: scale, training budget, test size, the FPS hardware."""
+    steps = md.listed(setup["steps"], md.count)
+    batch = md.listed(setup["batch_sizes"], md.count, "an unrecorded number of")
+    windows = md.listed(setup["windows"], md.count)
+    return [
+        f"**Table I** at scale {scale_text(setup['scales'])}.",
+        "",
+        f"- Budget: each predictor trained for {steps} steps of {batch} windows; scored on up "
+        f"to {windows} test windows per condition and evaluation seed.",
+        f"- FPS measured on: {md.listed(setup['machines'])}.",
+        "",
+    ]
 
 
 def _one(values: set, describe: Callable, several: str) -> str:
@@ -189,8 +210,11 @@ def legend(table: list[dict]) -> list[str]:
     return lines
 
 
-def markdown(table: list[dict]) -> str:
-    lines = [*_md_table(table, main_columns()), "", *legend(table)]
+def markdown(table: list[dict], setup: dict | None = None) -> str:
+    """table1.md: `header` (where `setup`, `coopuq.report.table1.setup`, is given), the
+    padded table, its legend and the oracle section."""
+    top = header(setup) if setup is not None else []
+    lines = [*top, *_md_table(table, main_columns()), "", *legend(table)]
     scored = [r for r in table if r["oracle"]]
     if scored:
         lines += [

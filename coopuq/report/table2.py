@@ -29,12 +29,13 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import statistics
 from collections.abc import Callable
 from pathlib import Path
 
 from coopuq.checks import describe, integer, real_number
-from coopuq.io import write_text_atomic
+from coopuq.io import write_bytes_atomic, write_text_atomic
 from coopuq.metrics.intervals import wilson_interval
 from coopuq.report.paper import OOD_SCENARIOS, TABLE2, TABLE2_NAMES, TABLE2_ORDER
 
@@ -98,6 +99,9 @@ def parse_job(data: dict, path: Path) -> dict:
     if not isinstance(scenarios, dict):
         raise ValueError(f"scenarios must be an object, got {describe(scenarios)}")
     eval_seed, space = data.get("eval_seed"), data.get("personal_space")
+    scale, steps, budget = data.get("scale"), data.get("max_steps"), data.get("policy_env_steps")
+    if scale is not None and not isinstance(scale, str):
+        raise ValueError(f"scale must be a name or null, got {describe(scale)}")
     return {
         "path": str(path),
         "method": data["method"],
@@ -106,6 +110,9 @@ def parse_job(data: dict, path: Path) -> dict:
         "eval_seed": None if eval_seed is None else integer("eval_seed", eval_seed),
         "privileged": data.get("privileged") is True or data["method"] == "orca",
         "personal_space": _value("personal_space", space),
+        "scale": scale,  # the fields of the table's header (null in older files)
+        "max_steps": None if steps is None else integer("max_steps", steps, 1),
+        "policy_env_steps": None if budget is None else integer("policy_env_steps", budget, 0),
         "scenarios": {
             str(name): _scenario(f"scenarios.{name}", block) for name, block in scenarios.items()
         },
@@ -208,9 +215,10 @@ def rows(jobs: list[dict]) -> list[dict]:
     after it), with every scenario any of its seeds ran.
 
     Each row: method, fusion, name, cooperation (as printed), privileged, seeds (sorted), files,
-    personal_space (the distinct values), scenarios {scenario: {seeds, episodes, eval_seeds
-    (per seed, in seed order), spread ("seeds" or "robots": what ± is across), metrics
-    {metric: `merge`}}}, paper (Table II's {metric: (mean, std)}; empty for a row it lacks).
+    personal_space, scales, max_steps, policy_env_steps (the distinct values), scenarios
+    {scenario: {seeds, episodes, eval_seeds (per seed, in seed order), spread ("seeds" or
+    "robots": what ± is across), metrics {metric: `merge`}}}, paper (Table II's {metric:
+    (mean, std)}; empty for a row it lacks).
     """
     table = []
     for key, by_seed in sorted(_by_seed(jobs).items(), key=lambda kv: _row_order(kv[0])):
@@ -228,6 +236,9 @@ def rows(jobs: list[dict]) -> list[dict]:
                 "seeds": sorted(by_seed),
                 "files": [j["path"] for j in seeded],
                 "personal_space": sorted({j["personal_space"] for j in seeded} - {None}),
+                "scales": sorted({j["scale"] for j in seeded} - {None}),
+                "max_steps": sorted({j["max_steps"] for j in seeded} - {None}),
+                "policy_env_steps": sorted({j["policy_env_steps"] for j in seeded} - {None}),
                 "scenarios": {
                     s: _merged_scenario([j for j in seeded if s in j["scenarios"]], s)
                     for s in sorted(present, key=_scenario_order)
@@ -243,13 +254,39 @@ def table2_rows(table: list[dict]) -> list[dict]:
     return [r for r in table if SCENARIO in r["scenarios"]]
 
 
+CURVES = "learning_curves.png"  # what a navigate job of a learned policy copies beside it
+CURVES_MAX_BYTES = 16 << 20
+PLAIN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]*")
+
+
+def copy_learning_curves(sweep_dir: Path, jobs: list[dict]) -> list[Path]:
+    """Each navigate job's learning curves, copied beside Table II as
+    learning_curves_<method>_<fusion>_seed<k>.png; a job without them, with names that are not
+    plain, or whose file is not a regular file of sane size is passed over."""
+    out = []
+    for job in jobs:
+        source = Path(job["path"]).parent / CURVES
+        names = (job["method"], job["fusion"])
+        if source.parent == sweep_dir or not all(PLAIN.fullmatch(n) for n in names):
+            continue
+        if source.is_symlink() or not source.is_file():
+            continue
+        if source.stat().st_size > CURVES_MAX_BYTES:
+            continue
+        target = sweep_dir / f"learning_curves_{names[0]}_{names[1]}_seed{job['seed']}.png"
+        out.append(write_bytes_atomic(target, source.read_bytes(), owner="report"))
+    return out
+
+
 def write_table2(sweep_dir: Path, skipped: Callable[[str], None] = print) -> list[Path]:
     """Write table2.{md,csv,tex} into `sweep_dir` from every navigate job under it (scenario
-    `test`); returns the paths, empty when no navigate job ran `test`."""
+    `test`), and copy the learned policies' learning curves beside them; returns the paths,
+    empty when no navigate job ran `test`."""
     from coopuq.report.table2_formats import csv_text, latex, markdown
 
     sweep_dir = Path(sweep_dir)
-    table = table2_rows(rows(collect(sweep_dir, skipped)))
+    jobs = collect(sweep_dir, skipped)
+    table = table2_rows(rows(jobs))
     if not table:
         return []
     files = [
@@ -257,4 +294,5 @@ def write_table2(sweep_dir: Path, skipped: Callable[[str], None] = print) -> lis
         ("table2.csv", csv_text(table)),
         ("table2.tex", latex(table)),
     ]
-    return [write_text_atomic(sweep_dir / name, text, owner="report") for name, text in files]
+    paths = [write_text_atomic(sweep_dir / name, text, owner="report") for name, text in files]
+    return paths + copy_learning_curves(sweep_dir, jobs)

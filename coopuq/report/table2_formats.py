@@ -1,8 +1,9 @@
 """Table II rows (`coopuq.report.table2.rows`, scenario `test`) as Markdown, CSV and LaTeX.
 
 Markdown and LaTeX put ours and the paper's figure in one cell, `0.41 ± 0.03 (0.39 ± 0.05)`,
-for the paper's eight columns; Markdown adds, after an empty column, the metrics of the
-authors' later version (ITR, SD) and the authors' own AA, which have no paper figures. CSV
+for the paper's eight columns; Markdown adds the metrics of the authors' later version (ITR,
+SD) and the authors' own AA, which have no paper figures, and starts with the scale and the
+training and evaluation budget behind the figures. CSV
 keeps one value per column (ours, our std, the paper's and its std, and for every rate the
 counts pooled over seeds with their Wilson 95 % interval), so it stays machine-readable.
 """
@@ -14,7 +15,8 @@ import io
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from coopuq.report.table1_formats import MISSING, _num, ours_text
+from coopuq.report import markdown as md
+from coopuq.report.table1_formats import MISSING, _num, ours_text, scale_text
 from coopuq.report.table1_formats import _tex as _tex1
 from coopuq.report.table2 import METRICS, RATES, SCENARIO
 
@@ -116,14 +118,44 @@ def legend(table: list[dict]) -> list[str]:
     return lines
 
 
+PAPER_BUDGET = "1.5 M"  # environment steps per policy (the authors' code: authors_code_facts.md)
+PAPER_EPISODES = "1,000 episodes × 3 seeds"
+SCENARIO_STEPS = "each scenario's own length, 400 steps (40 s)"
+
+
+def _steps(n: int) -> str:
+    return f"{md.count(n)} steps ({n / 10:g} s)"
+
+
+def header(table: list[dict]) -> list[str]:
+    """The lines above the table: scale, the policies' training budget, the evaluation."""
+    scales = sorted({s for r in table for s in r["scales"]})
+    learned = [r for r in table if r["method"] not in ("navmesh", "orca")]
+    budgets = sorted({b for r in learned for b in r["policy_env_steps"]})
+    if not learned:
+        trained = "no learned policy in this table"
+    else:
+        trained = (
+            f"learned policies trained for {md.listed(budgets, md.count)} environment steps "
+            f"(the authors' code: {PAPER_BUDGET})"
+        )
+    episodes = sorted({e for r in table for e in _test(r)["episodes"] if e is not None})
+    lengths = sorted({m for r in table for m in r["max_steps"]})
+    length = md.listed(lengths, _steps, SCENARIO_STEPS)
+    return [
+        f"**Table II** (the test scenario, in distribution) at scale {scale_text(scales)}.",
+        "",
+        f"- Budget: {trained}; each evaluated on {md.listed(episodes, md.count)} episodes of "
+        f"{length} per training seed (the paper: {PAPER_EPISODES}).",
+        "",
+    ]
+
+
 def markdown(table: list[dict]) -> str:
-    head = [*LEAD, *(c.header for c in PAPER_COLUMNS), " ", *(c.header for c in EXTRA_COLUMNS)]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for r in table:
-        cells = [cell(r, c.metric) for c in PAPER_COLUMNS]
-        extra = [cell(r, c.metric) for c in EXTRA_COLUMNS]
-        lines.append("| " + " | ".join([*_lead(r), *cells, "", *extra]) + " |")
-    return "\n".join([*lines, "", *legend(table)]) + "\n"
+    head = [*LEAD, *(c.header for c in PAPER_COLUMNS), *(c.header for c in EXTRA_COLUMNS)]
+    body = [[*_lead(r), *(cell(r, c.metric) for c in (*PAPER_COLUMNS, *EXTRA_COLUMNS))]
+            for r in table]  # fmt: skip
+    return "\n".join([*header(table), *md.table(head, body), "", *legend(table)]) + "\n"
 
 
 def _joined(values: list) -> str:
