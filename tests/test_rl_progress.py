@@ -52,3 +52,17 @@ def test_pooled_mean_weights_each_iteration_by_its_episodes():
     # by hand: [1/1, (1+0)/(1+3), 0/3, 2/4, 2/6]
     np.testing.assert_allclose(got, [1.0, 0.25, 0.0, 0.5, 2 / 6])
     assert np.isnan(pooled_mean(np.array([np.nan, 0.2]), np.array([0, 0]), 3)).all()
+
+
+def test_the_curves_title_uses_the_papers_names():
+    from coopuq.jobs.config import compose
+    from coopuq.jobs.policy import setup_for
+    from coopuq.rl.train import _title
+
+    setup = setup_for(compose(["job=policy", "out_dir=/tmp/x", "policy=coopuq", "fusion=early"]))
+    title = _title(setup, "coopuq")
+    assert title.startswith("CMARL with uncertainty fusion (CoopUQ), Early fusion")
+    assert "(MAPPO-Lagrangian)" in title and "decisions every 0.2 s" in title
+    perception = setup_for(compose(["job=policy", "out_dir=/tmp/x", "policy=perception",
+                                    "fusion=none"]))  # fmt: skip
+    assert _title(perception, "perception").startswith("Perception only, no cooperation (MAPPO)")

@@ -126,6 +126,11 @@ def pooled_mean(values: np.ndarray, episodes: np.ndarray, window: int) -> np.nda
         return np.where(total > 0, np.convolve(hits, kernel)[: len(hits)] / total, np.nan)
 
 
+def _say(ax, text: str) -> None:
+    """A note across an empty panel (what it would show is not there yet)."""
+    ax.text(0.5, 0.5, text, ha="center", va="center", transform=ax.transAxes, color="0.3")
+
+
 def plot_learning_curves(rows: list[dict], path: Path, title: str, window: int = 10) -> Path:
     """SR and return, and cost against ε with λ, over environment steps (PNG); rates and
     return also pooled over the last `window` iterations."""
@@ -146,27 +151,34 @@ def plot_learning_curves(rows: list[dict], path: Path, title: str, window: int =
         pooled = pooled_mean(rate, episodes, window)
         axes[0].plot(steps, pooled, color=color, lw=2, label=f"{name.upper()}, last {window} it.")
     axes[0].set(ylim=(-0.02, 1.02), title="episodes ended (dots: per iteration)", ylabel="rate")
-    axes[0].legend()
+    axes[0].legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2, frameon=False)
+    if not np.isfinite(column("sr")).any():
+        _say(axes[0], "no episode has ended yet")
     ret = column("return")
     axes[1].plot(steps, ret, marker=".", ls="", color="tab:green", alpha=0.35)
     axes[1].plot(steps, pooled_mean(ret, episodes, window), color="tab:green", lw=2)
     axes[1].set(title=f"episode return per robot (line: last {window} it.)", ylabel="return")
+    if not np.isfinite(ret).any():
+        _say(axes[1], "no episode has ended yet")
     cost = column("cost")
     axes[2].plot(steps, cost, marker=".", color="tab:red", label="cost per step")
     if not np.isfinite(cost).any():
-        axes[2].text(0.5, 0.5, "no forecast, no cost\n(perception observation, MAPPO)",
-                     ha="center", va="center", transform=axes[2].transAxes)  # fmt: skip
+        _say(axes[2], "no forecast, no cost\n(perception observation, MAPPO)")
     limit = column("cost_limit")
     if np.isfinite(limit).any():
         axes[2].plot(steps, limit, ls="--", color="k", label="ε")
     axes[2].set(title="cost (eq. 12) and λ", ylabel="cost per step")
     lam = column("lambda")
+    handles, labels = axes[2].get_legend_handles_labels()
     if np.isfinite(lam).any():
         twin = axes[2].twinx()
-        twin.plot(steps, lam, color="tab:purple", label="λ")
+        (line,) = twin.plot(steps, lam, color="tab:purple", label="λ (right axis)")
+        handles, labels = [*handles, line], [*labels, line.get_label()]
         # upright: turned, λ reads as "<"
         twin.set_ylabel("λ", color="tab:purple", rotation=0, labelpad=8)
-    axes[2].legend(loc="upper left")
+    # the keys sit under the panels, where they cover no curve
+    axes[2].legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=3,
+                   frameon=False)  # fmt: skip
     for ax in axes:
         ax.set_xlabel("environment steps")
         ax.grid(alpha=0.3)

@@ -413,7 +413,8 @@ def train_policy(
     save_policy(out / "policy.pt", actor, trained_as or {})
     rows = log.rows()
     if rl.plot:
-        plot_learning_curves(rows, out / "learning_curves.png", _title(setup))
+        title = _title(setup, (config_key or {}).get("method"))
+        plot_learning_curves(rows, out / "learning_curves.png", title)
     if observer is not None:  # the observation's split: grids vs the predictor's forward
         timings["predictor"] += observer.timings.get("predictor", 0.0)
     return {
@@ -442,13 +443,20 @@ def _fmt(value) -> str:
     )
 
 
-def _title(setup: PolicySetup) -> str:
-    fusion = "" if setup.fusion == "none" else f", {setup.fusion} fusion"
+def _title(setup: PolicySetup, method: str | None = None) -> str:
+    """The curves' title in the paper's names (Table II's method and cooperation)."""
+    from coopuq.report.paper import TABLE2_NAMES
+
+    name, cooperation = TABLE2_NAMES.get((method, setup.fusion), (method, setup.fusion))
+    if name is None:  # no method named (a benchmark, a test): the observation
+        name = f"{setup.observation.obs} observation"
+    algo = "MAPPO-Lagrangian" if setup.algo.constrained else "MAPPO"
+    cooperation = "no cooperation" if cooperation in ("No", "none") else f"{cooperation} fusion"
     k = setup.rl.decision_interval
     teacher = "" if setup.rl.teacher.name == "none" else f", warm start: {setup.rl.teacher.name}"
     return (
-        f"{setup.algo.name}: {setup.observation.obs}{fusion}, decisions every "
-        f"{k * setup.env.dt:.1f} s{teacher} (seed {setup.rl.seed})"
+        f"{name}, {cooperation} ({algo}): decisions every {k * setup.env.dt:.1f} s"
+        f"{teacher} (seed {setup.rl.seed})"
     )
 
 
