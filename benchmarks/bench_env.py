@@ -5,9 +5,13 @@ random actions. Episodes that end are reset, and resets are counted in the time 
 crowd and plan ten paths), so the figure is what a rollout loop sees. For scale, the last line
 recalls the rates of two other crowd-navigation simulators, recorded when this one was specified
 (not measured by this script): CrowdNav with 1 robot, 10 humans and no LiDAR, and IR-SIM with
-3 LiDAR robots. Run:
+3 LiDAR robots. `--breakdown` also runs the steps once more with every part of a step timed
+(exclusive wall time, so the parts add up to the step; the timers themselves cost a few µs per
+step) and prints µs per world step by part. `--overrides` changes the scenario, e.g.
+`--overrides pedestrian_collision=body robot_routes=random` for the world before calibration.
+Run:
 
-    python benchmarks/bench_env.py [--steps 10000]
+    python benchmarks/bench_env.py [--steps 10000] [--repeats 3] [--breakdown]
 """
 
 from __future__ import annotations
@@ -16,14 +20,79 @@ import argparse
 import os
 import sys
 import time
+from collections import defaultdict
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
+import yaml  # noqa: E402
 from _common import pin_to_one_core  # noqa: E402
 
 from coopuq.sim import parallel_env  # noqa: E402
+
+# (module, owner, attribute, part): what the breakdown times, where it exists in this checkout
+PARTS = [
+    ("coopuq.sim.env", "CoopNavEnv", "step", "env: actions, reward, infos"),
+    ("coopuq.sim.world", "World", "distances_to_goal", "env: actions, reward, infos"),
+    ("coopuq.sim.env", "CoopNavEnv", "_observe_all", "observations"),
+    ("coopuq.sim.world", "World", "step", "physics: velocities in, pymunk, poses out"),
+    ("coopuq.sim.world", "World", "_read_back", "physics: velocities in, pymunk, poses out"),
+    ("pymunk", "Space", "step", "physics: velocities in, pymunk, poses out"),
+    ("coopuq.sim.world", None, "command_to_world", "robot controller"),
+    ("coopuq.sim.world", None, "track_velocity", "robot controller"),
+    ("coopuq.sim.world", None, "turn_heading", "robot controller"),
+    ("coopuq.sim.pedestrians", "Crowd", "_update_intentions", "pedestrians: goals, waypoints"),
+    ("coopuq.sim.pedestrians", "Crowd", "plan", "pedestrians: ORCA (pyrvo)"),
+    ("coopuq.sim.pedestrians", "Crowd", "preferred_velocities", "pedestrians: ORCA (pyrvo)"),
+    ("coopuq.sim.pedestrians", "Crowd", "sync", "pedestrians: gait, legs"),
+    ("coopuq.sim.pedestrians", "Crowd", "legs", "pedestrians: gait, legs"),
+    ("coopuq.sim.world", "World", "_classify", "events: contacts, goals"),
+    ("coopuq.sim.world", "World", "_leg_contacts", "events: contacts, goals"),
+    ("coopuq.sim.world", "World", "scan", "LiDAR: circles, ray casting"),
+    ("coopuq.sim.world", "World", "circles", "LiDAR: circles, ray casting"),
+]
+
+
+class Breakdown:
+    """Exclusive wall time per part: a timed call's time minus that of the timed calls inside."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = defaultdict(float)
+        self._inner: list[float] = []
+        self._undo: list[tuple[object, str, object]] = []
+
+    def install(self) -> None:
+        import importlib
+
+        for module, owner, name, part in PARTS:
+            target = importlib.import_module(module)
+            target = getattr(target, owner) if owner else target
+            if name in vars(target):
+                original = vars(target)[name]
+                setattr(target, name, self._timed(original, part))
+                self._undo.append((target, name, original))
+
+    def remove(self) -> None:
+        for target, name, original in reversed(self._undo):
+            setattr(target, name, original)
+        self._undo.clear()
+
+    def _timed(self, fn, part: str):
+        inner = self._inner
+
+        def timed(*args, **kwargs):
+            inner.append(0.0)
+            t0 = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                elapsed = time.perf_counter() - t0
+                self.seconds[part] += elapsed - inner.pop()
+                if inner:
+                    inner[-1] += elapsed
+
+        return timed
 
 
 def rss_mib() -> float:
@@ -31,8 +100,13 @@ def rss_mib() -> float:
         return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
 
 
-def run(steps: int, seed: int = 0) -> dict:
-    env = parallel_env("test", num_pedestrians=[10, 10], num_beams=720)
+def run(
+    steps: int, seed: int = 0, overrides: dict | None = None, timer: Breakdown | None = None
+) -> dict:
+    """Time `steps` env steps after a warm-up; `timer` (installed after the warm-up) times the
+    parts of step() only, not of resets."""
+    overrides = {"num_pedestrians": [10, 10], "num_beams": 720, **(overrides or {})}
+    env = parallel_env("test", **overrides)
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
     for _ in range(3000):  # warm-up: JIT, the visibility-graph cache of the three layouts
@@ -40,12 +114,17 @@ def run(steps: int, seed: int = 0) -> dict:
             env.reset()
         env.step({a: rng.uniform(-1, 1, 2).astype(np.float32) for a in env.agents})
     resets, step_time, reset_time, memory = 0, 0.0, 0.0, []
+    if timer is not None:
+        timer.install()
     for k in range(steps):
         if not env.agents:
+            kept = dict(timer.seconds) if timer is not None else {}
             t0 = time.perf_counter()
             env.reset()
             reset_time += time.perf_counter() - t0
             resets += 1
+            if timer is not None:
+                timer.seconds = defaultdict(float, kept)
         actions = {a: rng.uniform(-1, 1, 2).astype(np.float32) for a in env.agents}
         t0 = time.perf_counter()
         env.step(actions)
@@ -62,14 +141,45 @@ def run(steps: int, seed: int = 0) -> dict:
     }
 
 
+def breakdown(steps: int, overrides: dict) -> dict[str, float]:
+    """µs per world step by part, over the measured steps of the same run (seed) as `run`."""
+    timer = Breakdown()
+    try:
+        r = run(steps, overrides=overrides, timer=timer)
+    finally:
+        timer.remove()
+    return {part: 1e6 * sec / r["steps"] for part, sec in timer.seconds.items()}
+
+
+def parse_overrides(items: list[str]) -> dict:
+    """key=value pairs, values read as YAML (numbers, lists, null)."""
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise SystemExit(f"--overrides: expected key=value, got {item!r}")
+        out[key] = yaml.safe_load(value)
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=10_000)
+    parser.add_argument("--repeats", type=int, default=1, help="runs; the best is reported")
+    parser.add_argument("--breakdown", action="store_true", help="µs per step by part")
+    parser.add_argument("--overrides", nargs="*", default=[], help="scenario key=value")
     args = parser.parse_args()
+    overrides = parse_overrides(args.overrides)
     pin_to_one_core()
-    r = run(args.steps)
+    runs = [run(args.steps, overrides=overrides) for _ in range(args.repeats)]
+    r = min(runs, key=lambda x: x["step_time"])
     total = r["step_time"] + r["reset_time"]
     print("test scenario, 3 robots, 10 pedestrians, 720 beams, random actions, one core")
+    if overrides:
+        print(f"  overrides                     {overrides}")
+    if args.repeats > 1:
+        rates = ", ".join(f"{x['steps'] / x['step_time']:.0f}" for x in runs)
+        print(f"  step() steps/s of each run    {rates}  (best below)")
     print(f"  steps                         {r['steps']:>10d}  ({r['resets']} resets)")
     print(
         f"  step() only                   {r['steps'] / r['step_time']:>10.0f} steps/s  "
@@ -82,6 +192,12 @@ def main() -> None:
     mem = r["memory"]
     print(f"  RSS MiB over the run          {' '.join(f'{m:.1f}' for m in mem)}")
     print(f"  RSS growth over the run       {mem[-1] - mem[0]:+.1f} MiB")
+    if args.breakdown:
+        parts = breakdown(args.steps, overrides)
+        print("  µs per world step by part (exclusive; one more run, timers on):")
+        for part, us in sorted(parts.items(), key=lambda kv: -kv[1]):
+            print(f"    {part:<44} {us:>7.1f}")
+        print(f"    {'sum (timers included)':<44} {sum(parts.values()):>7.1f}")
     print(
         "  other simulators, for scale (recorded when this one was specified, not measured "
         "here): CrowdNav 1,154 steps/s (1 robot, 10 humans, no LiDAR); "
