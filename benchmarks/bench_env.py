@@ -5,10 +5,11 @@ random actions. Episodes that end are reset, and resets are counted in the time 
 crowd and plan ten paths), so the figure is what a rollout loop sees. For scale, the last line
 recalls the rates of two other crowd-navigation simulators, recorded when this one was specified
 (not measured by this script): CrowdNav with 1 robot, 10 humans and no LiDAR, and IR-SIM with
-3 LiDAR robots. `--breakdown` also runs the steps once more with every part of a step timed
-(exclusive wall time, so the parts add up to the step; the timers themselves cost a few µs per
-step) and prints µs per world step by part. `--overrides` changes the scenario, e.g.
-`--overrides pedestrian_collision=body robot_routes=random` for the world before calibration.
+3 LiDAR robots. Besides wall time it reports steps per second of the thread's CPU time, which
+other processes on a busy machine barely change. `--breakdown` runs the steps once more with
+every part of a step timed (exclusive CPU time, so the parts add up to the step; the timers
+add a few µs per part) and prints µs per world step by part. `--overrides` changes the
+scenario, e.g. `pedestrian_collision=body robot_routes=random` for the world before calibration.
 Run:
 
     python benchmarks/bench_env.py [--steps 10000] [--repeats 3] [--breakdown]
@@ -83,11 +84,11 @@ class Breakdown:
 
         def timed(*args, **kwargs):
             inner.append(0.0)
-            t0 = time.perf_counter()
+            t0 = time.thread_time()
             try:
                 return fn(*args, **kwargs)
             finally:
-                elapsed = time.perf_counter() - t0
+                elapsed = time.thread_time() - t0
                 self.seconds[part] += elapsed - inner.pop()
                 if inner:
                     inner[-1] += elapsed
@@ -101,7 +102,11 @@ def rss_mib() -> float:
 
 
 def run(
-    steps: int, seed: int = 0, overrides: dict | None = None, timer: Breakdown | None = None
+    steps: int,
+    seed: int = 0,
+    overrides: dict | None = None,
+    timer: Breakdown | None = None,
+    warmup: int = 3000,
 ) -> dict:
     """Time `steps` env steps after a warm-up; `timer` (installed after the warm-up) times the
     parts of step() only, not of resets."""
@@ -109,11 +114,11 @@ def run(
     env = parallel_env("test", **overrides)
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
-    for _ in range(3000):  # warm-up: JIT, the visibility-graph cache of the three layouts
+    for _ in range(warmup):  # warm-up: JIT, the visibility-graph cache of the three layouts
         if not env.agents:
             env.reset()
         env.step({a: rng.uniform(-1, 1, 2).astype(np.float32) for a in env.agents})
-    resets, step_time, reset_time, memory = 0, 0.0, 0.0, []
+    resets, step_time, step_cpu, reset_time, memory = 0, 0.0, 0.0, 0.0, []
     if timer is not None:
         timer.install()
     for k in range(steps):
@@ -126,8 +131,9 @@ def run(
             if timer is not None:
                 timer.seconds = defaultdict(float, kept)
         actions = {a: rng.uniform(-1, 1, 2).astype(np.float32) for a in env.agents}
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         env.step(actions)
+        step_cpu += time.thread_time() - c0
         step_time += time.perf_counter() - t0
         if k % (steps // 10) == 0:
             memory.append(rss_mib())
@@ -136,16 +142,17 @@ def run(
         "steps": steps,
         "resets": resets,
         "step_time": step_time,
+        "step_cpu": step_cpu,
         "reset_time": reset_time,
         "memory": memory,
     }
 
 
-def breakdown(steps: int, overrides: dict) -> dict[str, float]:
+def breakdown(steps: int, overrides: dict, warmup: int) -> dict[str, float]:
     """µs per world step by part, over the measured steps of the same run (seed) as `run`."""
     timer = Breakdown()
     try:
-        r = run(steps, overrides=overrides, timer=timer)
+        r = run(steps, overrides=overrides, timer=timer, warmup=warmup)
     finally:
         timer.remove()
     return {part: 1e6 * sec / r["steps"] for part, sec in timer.seconds.items()}
@@ -166,12 +173,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=10_000)
     parser.add_argument("--repeats", type=int, default=1, help="runs; the best is reported")
+    parser.add_argument("--warmup", type=int, default=3000, help="untimed steps first")
     parser.add_argument("--breakdown", action="store_true", help="µs per step by part")
     parser.add_argument("--overrides", nargs="*", default=[], help="scenario key=value")
     args = parser.parse_args()
     overrides = parse_overrides(args.overrides)
     pin_to_one_core()
-    runs = [run(args.steps, overrides=overrides) for _ in range(args.repeats)]
+    runs = [run(args.steps, overrides=overrides, warmup=args.warmup) for _ in range(args.repeats)]
     r = min(runs, key=lambda x: x["step_time"])
     total = r["step_time"] + r["reset_time"]
     print("test scenario, 3 robots, 10 pedestrians, 720 beams, random actions, one core")
@@ -179,11 +187,17 @@ def main() -> None:
         print(f"  overrides                     {overrides}")
     if args.repeats > 1:
         rates = ", ".join(f"{x['steps'] / x['step_time']:.0f}" for x in runs)
-        print(f"  step() steps/s of each run    {rates}  (best below)")
+        cpu = ", ".join(f"{x['steps'] / x['step_cpu']:.0f}" for x in runs)
+        print(f"  step() steps/s of each run    {rates}  (wall; best below)")
+        print(f"  per CPU second, each run      {cpu}")
     print(f"  steps                         {r['steps']:>10d}  ({r['resets']} resets)")
     print(
         f"  step() only                   {r['steps'] / r['step_time']:>10.0f} steps/s  "
         f"({1e6 * r['step_time'] / r['steps']:.0f} µs/step)"
+    )
+    print(
+        f"  step() per CPU second         {r['steps'] / r['step_cpu']:>10.0f} steps/s  "
+        f"({1e6 * r['step_cpu'] / r['steps']:.0f} µs/step of this thread's CPU time)"
     )
     print(
         f"  including resets              {r['steps'] / total:>10.0f} steps/s  "
@@ -193,8 +207,8 @@ def main() -> None:
     print(f"  RSS MiB over the run          {' '.join(f'{m:.1f}' for m in mem)}")
     print(f"  RSS growth over the run       {mem[-1] - mem[0]:+.1f} MiB")
     if args.breakdown:
-        parts = breakdown(args.steps, overrides)
-        print("  µs per world step by part (exclusive; one more run, timers on):")
+        parts = breakdown(args.steps, overrides, args.warmup)
+        print("  CPU µs per world step by part (exclusive; one more run, timers on):")
         for part, us in sorted(parts.items(), key=lambda kv: -kv[1]):
             print(f"    {part:<44} {us:>7.1f}")
         print(f"    {'sum (timers included)':<44} {sum(parts.values()):>7.1f}")
