@@ -20,6 +20,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 
+import numba
 import numpy as np
 
 from coopuq.checks import describe, real_number
@@ -83,6 +84,69 @@ def turn_heading(
 def command_to_world(action: np.ndarray, heading: np.ndarray, max_speed: float) -> np.ndarray:
     """Robot-frame actions (N, 2) → speed-clipped world-frame desired velocities (N, 2)."""
     return rotate_vectors(clip_speed(action, max_speed), heading)
+
+
+# The simulator's per-step path: the functions above, fused into loops over the few robots
+# (numpy's per-call overhead on arrays of three rows was most of their cost). They perform the
+# same floating-point operations in the same order, so they return the same bits
+# (tests/test_sim_kernels.py checks them against the functions above).
+
+
+@numba.njit(cache=True)
+def _clip_scale(x: float, y: float, limit: float) -> float:
+    return min(1.0, limit / max(math.hypot(x, y), 1e-12))
+
+
+@numba.njit(cache=True)
+def track_commands(
+    action: np.ndarray,
+    heading: np.ndarray,
+    velocity: np.ndarray,
+    active: np.ndarray,
+    max_speed: float,
+    max_delta: float,
+) -> np.ndarray:
+    """New world velocities (N, 2): `track_velocity(velocity, command_to_world(action, heading,
+    max_speed), max_accel, dt)` with max_delta = max_accel·dt, and 0 for inactive robots."""
+    out = np.zeros((action.shape[0], 2))
+    for i in range(action.shape[0]):
+        if not active[i]:
+            continue
+        scale = _clip_scale(action[i, 0], action[i, 1], max_speed)
+        ax, ay = action[i, 0] * scale, action[i, 1] * scale
+        c, s = math.cos(heading[i]), math.sin(heading[i])
+        dx = (c * ax - s * ay) - velocity[i, 0]
+        dy = (s * ax + c * ay) - velocity[i, 1]
+        scale = _clip_scale(dx, dy, max_delta)
+        out[i, 0] = velocity[i, 0] + dx * scale
+        out[i, 1] = velocity[i, 1] + dy * scale
+    return out
+
+
+@numba.njit(cache=True)
+def _wrap(theta: float) -> float:
+    return (theta + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@numba.njit(cache=True)
+def turn_active(
+    heading: np.ndarray,
+    velocity: np.ndarray,
+    active: np.ndarray,
+    max_turn: float,
+    min_speed: float,
+) -> None:
+    """`turn_heading` in place for the active robots, max_turn = max_yaw_rate·dt; the headings
+    of inactive robots stay as they are (not even wrapped)."""
+    for i in range(heading.shape[0]):
+        if not active[i]:
+            continue
+        vx, vy = velocity[i, 0], velocity[i, 1]
+        h = heading[i]
+        if math.hypot(vx, vy) > min_speed:
+            error = _wrap(math.atan2(vy, vx) - h)
+            h = h + min(max(error, -max_turn), max_turn)
+        heading[i] = _wrap(h)
 
 
 # Beyond this a component could overflow the speed norm (float64 ends at 1.8e308). An action so

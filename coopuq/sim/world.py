@@ -10,24 +10,27 @@ done (goal or collision) leaves the world.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
+import numba
 import numpy as np
 import pymunk
 import pymunk.batch as batch
 
 from coopuq.geometry import nearest_disk_clearance
 from coopuq.sim.events import COLLISION_HUMAN, COLLISION_OBSTACLE, COLLISION_ROBOT, COLLISIONS, GOAL
-from coopuq.sim.lidar import beam_angles, polygon_segments, raycast, rectangle_segments
+from coopuq.sim.lidar import beam_angles, polygon_segments, rectangle_segments, scan
 from coopuq.sim.navigation import NavGraph
 from coopuq.sim.pedestrians import Crowd
-from coopuq.sim.robots import command_to_world, track_velocity, turn_heading
+from coopuq.sim.robots import track_commands, turn_active
 from coopuq.sim.scenarios import EnvConfig
 from coopuq.sim.scene import Scene
 
 STATIC, ROBOT, HUMAN = 1, 2, 3
 HUMAN_MASS = 70.0
 ROBOT_MASS = 20.0
+_STILL = np.zeros((1, 2))
 
 
 def check_pedestrians_can_walk(scene: Scene, graph_for: Callable[[float], NavGraph]) -> None:
@@ -165,6 +168,13 @@ class World:
         self._human_rec = np.array([k for k, b in enumerate(ids) if b in human], dtype=np.int64)
         self._human_idx = np.array([human[b] for b in ids if b in human], dtype=np.int64)
         self._records = len(ids)
+        # record k of the space takes row _gather[k] of [robot_vel; human_vel; 0] (any other
+        # body stands still); the crowd's pedestrian j is record _human_order[j]
+        gather = np.full(len(ids), len(self._robot_bodies) + len(self._human_bodies))
+        gather[self._robot_rec] = self._robot_idx
+        gather[self._human_rec] = len(self._robot_bodies) + self._human_idx
+        self._gather = gather
+        self._human_order = self._human_rec[np.argsort(self._human_idx)]
 
     def _install_handlers(self) -> None:
         def touch(kind_of_other: str) -> Callable:
@@ -206,17 +216,18 @@ class World:
 
         Returns the events of this step per robot: a terminal event, or None.
         """
-        cfg, dt = self.cfg, self.cfg.dt
-        desired = command_to_world(actions, self.robot_pose[:, 2], cfg.robot.max_speed)
-        self.robot_vel = np.where(
-            self.active[:, None],
-            track_velocity(self.robot_vel, desired, cfg.robot.max_accel, dt),
-            0.0,
+        robot, dt = self.cfg.robot, self.cfg.dt
+        self.robot_vel = track_commands(
+            np.asarray(actions, dtype=np.float64),
+            self.robot_pose[:, 2],
+            self.robot_vel,
+            self.active,
+            robot.max_speed,
+            robot.max_accel * dt,
         )
         human_vel = self.crowd.plan(self.time)
-        velocities = np.zeros((self._records, 2))
-        velocities[self._robot_rec] = self.robot_vel[self._robot_idx]
-        velocities[self._human_rec] = human_vel[self._human_idx]
+        # pymunk's body order: the robots' and pedestrians' rows of [robot_vel; human_vel]
+        velocities = np.concatenate([self.robot_vel, human_vel, _STILL])[self._gather]
         buf = self._write_buf
         buf.clear()
         buf.set_float_buf(velocities.tobytes())
@@ -233,16 +244,18 @@ class World:
         batch.get_space_bodies(
             self.space, batch.BodyFields.POSITION | batch.BodyFields.VELOCITY, buf
         )
-        rec = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, 4).copy()
+        rec = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, 4)
         self.robot_pose[self._robot_idx, :2] = rec[self._robot_rec, :2]
-        self.robot_pose[:, 2] = np.where(
-            self.active,
-            turn_heading(self.robot_pose[:, 2], self.robot_vel, self.cfg.robot, dt),
+        robot = self.cfg.robot
+        turn_active(
             self.robot_pose[:, 2],
+            self.robot_vel,
+            self.active,
+            robot.max_yaw_rate * dt,
+            robot.turn_min_speed,
         )
         if len(self.crowd):
-            order = np.argsort(self._human_idx)
-            humans = rec[self._human_rec[order]]
+            humans = rec[self._human_order]
             self.crowd.sync(humans[:, :2], humans[:, 2:])
             self.legs = self.crowd.legs()
 
@@ -250,11 +263,11 @@ class World:
         """Robots touching a leg circle (the "legs" collision shape of pedestrians)."""
         if not len(self.crowd):
             return
-        legs = self.legs.reshape(-1, 3)
-        for i in np.flatnonzero(self.active):
-            gap = np.hypot(*(legs[:, :2] - self.robot_pose[i, :2]).T) - legs[:, 2]
-            if gap.min() < self.cfg.robot.radius:
-                self._contacts[i].add(COLLISION_HUMAN)
+        touching = _touching_legs(
+            self.robot_pose, self.active, self.legs.reshape(-1, 3), self.cfg.robot.radius
+        )
+        for i in np.flatnonzero(touching):
+            self._contacts[i].add(COLLISION_HUMAN)
 
     def _classify(self) -> list[str | None]:
         """Terminal events of this step; done robots leave the world after the scan."""
@@ -286,19 +299,19 @@ class World:
         """(C, 3) what the LiDAR sees besides walls and obstacles: legs and active robots."""
         legs = self.legs.reshape(-1, 3)
         idx = np.flatnonzero(self.active)
-        robots = np.column_stack(
-            [self.robot_pose[idx, :2], np.full(len(idx), self.cfg.robot.radius)]
-        )
-        return np.concatenate([legs, robots])
+        out = np.empty((len(legs) + len(idx), 3))
+        out[: len(legs)] = legs
+        out[len(legs) :, :2] = self.robot_pose[idx, :2]
+        out[len(legs) :, 2] = self.cfg.robot.radius
+        return out
 
     def scan(self) -> np.ndarray:
         """(N, B) float32 ranges of every robot (its own disk contains the origin: unseen).
 
         Read-only: observations hand out views of it.
         """
-        angles = self.robot_pose[:, 2:3] + self.beam_angles[None, :]
-        ranges = raycast(
-            self.robot_pose[:, :2], angles, self.segments, self.circles(), self.cfg.max_range
+        ranges = scan(
+            self.robot_pose, self.beam_angles, self.segments, self.circles(), self.cfg.max_range
         )
         ranges.flags.writeable = False
         return ranges
@@ -333,3 +346,20 @@ class World:
                 "max_range": self.cfg.max_range,
             },
         }
+
+
+@numba.njit(cache=True)
+def _touching_legs(
+    poses: np.ndarray, active: np.ndarray, legs: np.ndarray, radius: float
+) -> np.ndarray:
+    """(N,) bool: active robot i (poses (N, 3)) is closer than `radius` to a leg circle's
+    boundary, hypot(leg - robot) - leg radius < radius for some row of legs (L, 3)."""
+    out = np.zeros(poses.shape[0], dtype=np.bool_)
+    for i in range(poses.shape[0]):
+        if active[i]:
+            for k in range(legs.shape[0]):
+                gap = math.hypot(legs[k, 0] - poses[i, 0], legs[k, 1] - poses[i, 1]) - legs[k, 2]
+                if gap < radius:
+                    out[i] = True
+                    break
+    return out
