@@ -9,9 +9,11 @@ two leg circles that swing with a walking gait inside the body disk.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from pyrvo import RVOSimulator
 
@@ -70,6 +72,74 @@ def leg_circles(
     return legs
 
 
+@numba.njit(cache=True)
+def _leg_circles_into(
+    out: np.ndarray,
+    position: np.ndarray,
+    heading: np.ndarray,
+    radius: np.ndarray,
+    phase: np.ndarray,
+    velocity: np.ndarray,
+    lateral: float,
+    leg_radius: float,
+    swing: float,
+) -> None:
+    """`leg_circles` as one loop (the crowd's per-step path, same operations and bits), with
+    speed = hypot(velocity (M, 2)); out (M, 2, 3)."""
+    for m in range(position.shape[0]):
+        c, s = math.cos(heading[m]), math.sin(heading[m])
+        speed = math.hypot(velocity[m, 0], velocity[m, 1])
+        sw = swing * radius[m] * min(1.0, speed) * math.sin(phase[m])
+        side = lateral * radius[m]
+        px, py = position[m, 0], position[m, 1]
+        out[m, 0, 0] = px + side * (-s) + sw * c
+        out[m, 0, 1] = py + side * c + sw * s
+        out[m, 1, 0] = px - side * (-s) - sw * c
+        out[m, 1, 1] = py - side * c - sw * s
+        out[m, 0, 2] = out[m, 1, 2] = leg_radius * radius[m]
+
+
+@numba.njit(cache=True)
+def _advance_gait(
+    phase: np.ndarray,
+    heading: np.ndarray,
+    old: np.ndarray,
+    position: np.ndarray,
+    velocity: np.ndarray,
+    stride: float,
+) -> None:
+    """In place: the gait phase advances by the distance walked from old to position (M, 2),
+    2π per stride; the heading follows velocity (M, 2) while faster than 0.05 m/s."""
+    two_pi = 2.0 * math.pi
+    for m in range(phase.shape[0]):
+        moved = math.hypot(position[m, 0] - old[m, 0], position[m, 1] - old[m, 1])
+        phase[m] = (phase[m] + two_pi * moved / stride) % two_pi
+        vx, vy = velocity[m, 0], velocity[m, 1]
+        if math.hypot(vx, vy) > 0.05:
+            heading[m] = math.atan2(vy, vx)
+
+
+@numba.njit(cache=True)
+def _preferred_velocities(
+    target: np.ndarray,
+    position: np.ndarray,
+    final: np.ndarray,
+    max_speed: np.ndarray,
+    arrival_time: float,
+) -> np.ndarray:
+    """(M, 2) full speed towards target (M, 2), min(max speed, distance / arrival_time) on a
+    final approach."""
+    out = np.empty(position.shape)
+    for m in range(position.shape[0]):
+        dx, dy = target[m, 0] - position[m, 0], target[m, 1] - position[m, 1]
+        dist = math.hypot(dx, dy)
+        speed = min(max_speed[m], dist / arrival_time) if final[m] else max_speed[m]
+        k = speed / max(dist, 1e-9)
+        out[m, 0] = dx * k
+        out[m, 1] = dy * k
+    return out
+
+
 def wall_obstacles(width: float, height: float, t: float = 1.0) -> list[np.ndarray]:
     """The arena border as four counter-clockwise slabs just outside [0, W] x [0, H]."""
     boxes = [
@@ -119,6 +189,7 @@ class Crowd:
         self.goal = self.position.copy()
         self.paths: list[np.ndarray] = [np.zeros((0, 2)) for _ in range(m)]
         self.target = self.position.copy()  # the next waypoint of each pedestrian
+        self._final = np.ones(m, dtype=bool)  # len(paths[i]) <= 1: on the final approach
         self._groups = [
             (g, np.flatnonzero([h is g for h in self.graphs]))
             for g in {id(g): g for g in self.graphs}.values()
@@ -168,6 +239,7 @@ class Crowd:
     def _set_path(self, i: int, path: np.ndarray) -> None:
         self.paths[i] = path
         self.target[i] = path[0] if len(path) else self.position[i]
+        self._final[i] = len(path) <= 1
 
     def _new_random_goal(self, i: int, t: float) -> None:
         graph = self.graphs[i]
@@ -206,8 +278,9 @@ class Crowd:
             for i in np.flatnonzero(arrived):
                 if self.scripted[i] is None:
                     self._new_random_goal(i, t)
-        final = np.array([len(p) <= 1 for p in self.paths], dtype=bool)
-        dist = np.hypot(*(self.target - self.position).T)
+        final = self._final.copy()  # as it was before the waypoints below advance
+        d = self.target - self.position
+        dist = np.hypot(d[:, 0], d[:, 1])
         for i in np.flatnonzero(~final & (dist < WAYPOINT_TOLERANCE)):
             path = self.paths[i][1:]
             while len(path) > 1 and np.hypot(*(path[0] - self.position[i])) < WAYPOINT_TOLERANCE:
@@ -230,39 +303,48 @@ class Crowd:
 
     def preferred_velocities(self) -> np.ndarray:
         """(M, 2): full speed towards the next waypoint, slowing down on the final approach."""
-        d = self.target - self.position
-        dist = np.hypot(d[:, 0], d[:, 1])
-        final = np.array([len(p) <= 1 for p in self.paths], dtype=bool)
-        speed = np.where(final, np.minimum(self.max_speed, dist / ARRIVAL_TIME), self.max_speed)
-        return d * (speed / np.maximum(dist, 1e-9))[:, None]
+        return _preferred_velocities(
+            self.target, self.position, self._final, self.max_speed, ARRIVAL_TIME
+        )
 
     def plan(self, t: float) -> np.ndarray:
         """Intentions at time t and ORCA velocities for the next step → (M, 2)."""
         self._update_intentions(t)
         self._steps += 1
-        pref = self.preferred_velocities()
+        pref = self.preferred_velocities().tolist()
+        position, velocity = self.position.tolist(), self.velocity.tolist()
         sim = self._rvo
         for i in range(len(self)):
-            sim.set_agent_position(i, (float(self.position[i, 0]), float(self.position[i, 1])))
-            sim.set_agent_velocity(i, (float(self.velocity[i, 0]), float(self.velocity[i, 1])))
-            sim.set_agent_pref_velocity(i, (float(pref[i, 0]), float(pref[i, 1])))
+            sim.set_agent_position(i, position[i])
+            sim.set_agent_velocity(i, velocity[i])
+            sim.set_agent_pref_velocity(i, pref[i])
         sim.do_step()
-        out = np.empty((len(self), 2))
-        for i in range(len(self)):
-            v = sim.get_agent_velocity(i)
-            out[i] = v.x, v.y
-        return out
+        return np.array(
+            [sim.get_agent_velocity(i).to_tuple() for i in range(len(self))], dtype=np.float64
+        ).reshape(len(self), 2)
 
     def sync(self, position: np.ndarray, velocity: np.ndarray) -> None:
         """Take the physics result of a step: advance gait phase and heading."""
-        moved = np.hypot(*(position - self.position).T)
-        self.phase = (self.phase + 2 * np.pi * moved / self.gait.stride) % (2 * np.pi)
-        speed = np.hypot(velocity[:, 0], velocity[:, 1])
-        walking = speed > 0.05
-        self.heading = np.where(walking, np.arctan2(velocity[:, 1], velocity[:, 0]), self.heading)
-        self.position, self.velocity = position.copy(), velocity.copy()
+        position = np.array(position, dtype=np.float64)
+        velocity = np.array(velocity, dtype=np.float64)
+        phase, heading = self.phase.copy(), self.heading.copy()
+        _advance_gait(phase, heading, self.position, position, velocity, self.gait.stride)
+        self.phase, self.heading = phase, heading
+        self.position, self.velocity = position, velocity
 
     def legs(self) -> np.ndarray:
         """(M, 2, 3) leg circles at the current state."""
-        speed = np.hypot(self.velocity[:, 0], self.velocity[:, 1])
-        return leg_circles(self.position, self.heading, self.radius, self.phase, speed, self.gait)
+        g = self.gait
+        out = np.empty((len(self), 2, 3))
+        _leg_circles_into(
+            out,
+            self.position,
+            self.heading,
+            self.radius,
+            self.phase,
+            self.velocity,
+            g.lateral,
+            g.leg_radius,
+            g.swing,
+        )
+        return out
