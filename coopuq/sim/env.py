@@ -21,15 +21,16 @@ every robot still running is truncated at `max_steps` (40 s).
 from __future__ import annotations
 
 import functools
+import math
 from collections import OrderedDict
 from collections.abc import Mapping
 
+import numba
 import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from coopuq.checks import describe, is_count
-from coopuq.geometry import relative_pose
 from coopuq.perception.neighbours import nearest_neighbours
 from coopuq.sim.events import TIMEOUT
 from coopuq.sim.navigation import NavGraph
@@ -173,28 +174,13 @@ class CoopNavEnv(ParallelEnv):
     def _observe_all(self) -> list[dict]:
         """Every robot's observation at once (vectorised over robots)."""
         w, c = self.world, self.config
-        n, k = len(w.active), c.max_neighbors
-        pose = w.robot_pose
-        cos, sin = np.cos(pose[:, 2]), np.sin(pose[:, 2])
-        vel = np.stack(
-            [
-                cos * w.robot_vel[:, 0] + sin * w.robot_vel[:, 1],
-                -sin * w.robot_vel[:, 0] + cos * w.robot_vel[:, 1],
-            ],
-            axis=-1,
+        order, picked = nearest_neighbours(
+            w.robot_pose[:, :2], w.active, c.comm_radius, c.max_neighbors
         )
-        dg = w.robot_goal - pose[:, :2]
-        goal = np.stack([cos * dg[:, 0] + sin * dg[:, 1], -sin * dg[:, 0] + cos * dg[:, 1]], -1)
-        rel = relative_pose(pose[None, :, :], pose[:, None, :])  # (N, N, 3): j in i's frame
-        order, picked = nearest_neighbours(pose[:, :2], w.active, c.comm_radius, k)
-        chosen = np.take_along_axis(rel, order[..., None], axis=1)
-        neighbors = np.where(picked[..., None], chosen, 0.0).astype(np.float32)
+        pose32, vel32, goal32, neighbors = _ego_frames(
+            w.robot_pose, w.robot_vel, w.robot_goal, order, picked
+        )
         mask = picked.astype(np.int8)
-        pose32, vel32, goal32 = (
-            pose.astype(np.float32),
-            vel.astype(np.float32),
-            goal.astype(np.float32),
-        )
         # read-only: an observation is a view, and writing into one must not reach the world
         # (the scans are the world's own, read-only arrays)
         for array in (pose32, vel32, goal32, neighbors, mask):
@@ -208,7 +194,7 @@ class CoopNavEnv(ParallelEnv):
                 "neighbors": neighbors[i],
                 "neighbor_mask": mask[i],
             }
-            for i in range(n)
+            for i in range(len(w.active))
         ]
 
     def _info(self, event: str | None, distance_to_goal: float) -> dict:
@@ -233,6 +219,43 @@ class CoopNavEnv(ParallelEnv):
 
     def close(self) -> None:
         self.world = None
+
+
+@numba.njit(cache=True)
+def _ego_frames(
+    pose: np.ndarray, velocity: np.ndarray, goal: np.ndarray, order: np.ndarray, picked: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """float32 (pose (N, 3), velocity (N, 2), goal (N, 2), neighbours (N, K, 3)) of robot poses
+    (N, 3), world velocities (N, 2) and goals (N, 2): velocity and goal in each robot's frame,
+    and in slot s of robot i the pose of robot order[i, s] in i's frame
+    (`coopuq.geometry.relative_pose`) where picked[i, s], else zeros. The same operations as
+    those numpy helpers, in loops over the few robots (their per-call cost was the step's
+    largest part); tests/test_sim_kernels.py checks the bits."""
+    n, k = order.shape
+    pose32 = np.empty((n, 3), np.float32)
+    vel32 = np.empty((n, 2), np.float32)
+    goal32 = np.empty((n, 2), np.float32)
+    neighbors = np.zeros((n, k, 3), np.float32)
+    for i in range(n):
+        c, s = math.cos(pose[i, 2]), math.sin(pose[i, 2])
+        for a in range(3):
+            pose32[i, a] = pose[i, a]
+        vx, vy = velocity[i, 0], velocity[i, 1]
+        vel32[i, 0] = c * vx + s * vy
+        vel32[i, 1] = -s * vx + c * vy
+        dx, dy = goal[i, 0] - pose[i, 0], goal[i, 1] - pose[i, 1]
+        goal32[i, 0] = c * dx + s * dy
+        goal32[i, 1] = -s * dx + c * dy
+        for slot in range(k):
+            if picked[i, slot]:
+                j = order[i, slot]
+                dx, dy = pose[j, 0] - pose[i, 0], pose[j, 1] - pose[i, 1]
+                neighbors[i, slot, 0] = c * dx + s * dy
+                neighbors[i, slot, 1] = -s * dx + c * dy
+                neighbors[i, slot, 2] = (pose[j, 2] - pose[i, 2] + math.pi) % (
+                    2.0 * math.pi
+                ) - math.pi
+    return pose32, vel32, goal32, neighbors
 
 
 def parallel_env(
