@@ -1,5 +1,5 @@
 """The layering rule: the simulator imports only geometry/grid/io/paths/checks, the neighbour
-rule (coopuq.perception.neighbours, numpy only) and itself."""
+rule (coopuq.perception.neighbours, numpy and numba only) and itself."""
 
 import ast
 from pathlib import Path

@@ -8,11 +8,16 @@ so a policy, a dataset and a live predictor agree on who robot i talks to:
     equal distances keep the lower robot index first.
 
 Distances are Euclidean between world positions, computed as hypot(p_j − p_i) (the same bits
-from either robot's side). Numpy only: the simulator may import this module.
+from either robot's side). Numpy and numba only: the simulator may import this module. One
+world's robots (positions (N, 2), the simulator's every step) take a numba loop with the same
+comparisons and order as the batched numpy path (tests/test_sim_kernels.py checks they agree).
 """
 
 from __future__ import annotations
 
+import math
+
+import numba
 import numpy as np
 
 __all__ = ["nearest_neighbours", "neighbours_of"]
@@ -37,6 +42,8 @@ def nearest_neighbours(
     n, k = p.shape[-2], int(max_neighbors)
     if k < 0:
         raise ValueError(f"max_neighbors must be >= 0, got {max_neighbors!r}")
+    if p.ndim == 2:
+        return _one_world(p, alive, float(comm_radius), k)
     # [..., i, j] = |p_j − p_i|, the unheard (self, inactive, too far) at infinity
     dist = np.hypot(
         p[..., None, :, 0] - p[..., :, None, 0], p[..., None, :, 1] - p[..., :, None, 1]
@@ -49,6 +56,35 @@ def nearest_neighbours(
     if order.shape[-1] < k:  # fewer robots than slots
         order = np.concatenate([order, np.zeros((*order.shape[:-1], k - n), np.int64)], -1)
     mask = np.arange(k) < heard[..., None]
+    return order, mask
+
+
+@numba.njit(cache=True)
+def _one_world(
+    p: np.ndarray, alive: np.ndarray, comm_radius: float, k: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """`nearest_neighbours` of positions (N, 2), alive (N,): the same distances, the same
+    stable order (the heard nearest first, then the unheard in robot order), the same padding."""
+    n = p.shape[0]
+    order = np.zeros((n, k), dtype=np.int64)
+    mask = np.zeros((n, k), dtype=np.bool_)
+    dist = np.empty(n)
+    rank = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        heard = 0
+        for j in range(n):
+            d = math.hypot(p[j, 0] - p[i, 0], p[j, 1] - p[i, 1])
+            dist[j] = d if (j != i and alive[j] and d <= comm_radius) else math.inf
+            heard += dist[j] < math.inf
+            # insertion keeps equal distances in robot order, as a stable sort does
+            m = j
+            while m > 0 and dist[rank[m - 1]] > dist[j]:
+                rank[m] = rank[m - 1]
+                m -= 1
+            rank[m] = j
+        for s in range(min(k, n)):
+            order[i, s] = rank[s]
+            mask[i, s] = s < heard
     return order, mask
 
 
