@@ -30,17 +30,25 @@ from coopuq.data.recordings import (
 )
 from coopuq.data.resample import (
     Gap,
+    covered_ticks,
     interpolate_poses,
     resample_beams,
     resample_times,
     split_at_gaps,
+    true_runs,
     valid_returns,
 )
 from coopuq.data.scan_matching import scan_match_trajectory
 from coopuq.data.schema import BeamLayout, EpisodeData
 from coopuq.sim.lidar import beam_angles
 
-__all__ = ["DatasetImportError", "ImportOptions", "RecordingEpisodes", "import_recording"]
+__all__ = [
+    "DatasetImportError",
+    "ImportOptions",
+    "RecordingEpisodes",
+    "check_episodes",
+    "import_recording",
+]
 
 SPLITS = ("train", "val", "test")
 
@@ -128,22 +136,6 @@ def _pose_track(path: Path, opts: ImportOptions) -> tuple[np.ndarray, np.ndarray
     return None
 
 
-def _covered(ticks: np.ndarray, stamps: np.ndarray, max_gap: float) -> np.ndarray:
-    """Ticks (Q,) with a pose sample within max_gap (a single sample covers every tick)."""
-    if stamps.size == 1:
-        return np.ones(ticks.size, bool)
-    s = np.sort(stamps)
-    hi = np.clip(np.searchsorted(s, ticks), 1, s.size - 1)
-    nearest = np.minimum(np.abs(ticks - s[hi - 1]), np.abs(s[hi] - ticks))
-    return nearest <= max_gap
-
-
-def _runs(mask: np.ndarray) -> list[slice]:
-    """The maximal runs of True in a 1-D bool mask, as slices."""
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
-    return [slice(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2], strict=True)]
-
-
 def _gap_line(path: Path, raw: RawScans, gaps: list[Gap], episodes: int, opts) -> str:
     shown = [f"{g.jump:+.3g} s before scan {g.index + 1}" for g in gaps[:3]]
     more = f" and {len(gaps) - 3} more" if len(gaps) > 3 else ""
@@ -214,9 +206,9 @@ def recording_episodes(path: Path, opts: ImportOptions = ImportOptions()) -> Rec
         total += len(ticks)
         keep = np.ones(len(ticks), bool)
         if track is not None:
-            keep = _covered(ticks, track[0], opts.max_gap)
+            keep = covered_ticks(ticks, track[0], opts.max_gap)
             uncovered += int((~keep).sum())
-        for run in _runs(keep):
+        for run in true_runs(keep):
             if run.stop - run.start < window:
                 short += 1
                 continue
@@ -252,10 +244,10 @@ def recording_episodes(path: Path, opts: ImportOptions = ImportOptions()) -> Rec
     return RecordingEpisodes(episodes, layout, raw.topic, len(raw.stamps), gaps, starts, short)
 
 
-def _check(name: str, rec: RecordingEpisodes) -> None:
+def check_episodes(name: str, episodes: list[EpisodeData], layout: BeamLayout) -> None:
     """verify's episode rules on what is about to be written: a failure is a bug, not data."""
-    for k, ep in enumerate(rec.episodes):
-        problems = check_episode(name, f"{k:05d}", ep, rec.layout.num_beams, rec.layout.max_range)
+    for k, ep in enumerate(episodes):
+        problems = check_episode(name, f"{k:05d}", ep, layout.num_beams, layout.max_range)
         if problems:
             raise DatasetImportError(f"refusing to write a dataset verify rejects: {problems[0]}")
 
@@ -272,11 +264,11 @@ def import_recording(path: Path, out: Path, opts: ImportOptions = ImportOptions(
     out = check_output(out)
     rec = recording_episodes(path, opts)
     name = f"{opts.split}-00000.h5"
-    _check(name, rec)
+    check_episodes(name, rec.episodes, rec.layout)
     cfg = {
         "source": "real",
         "recording": path.name,
-        "options": dataclasses.asdict(opts),
+        "options": {**dataclasses.asdict(opts), "pose_source": opts.pose_source},
         "past": opts.past,
         "future": opts.future,
     }

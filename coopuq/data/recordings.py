@@ -22,6 +22,12 @@ import numpy as np
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
+from coopuq.data.foxglove_reader import (
+    FOXGLOVE_LASER_SCAN,
+    FOXGLOVE_TF,
+    FoxgloveMcapSource,
+    mcap_profile,
+)
 from coopuq.data.laser_scans import RawScans, assemble_scans
 from coopuq.data.recording_errors import RecordingError, RecordingWarning, recording_error
 from coopuq.data.ros1_reader import ROS1_MAGIC, Ros1ChunkReader
@@ -38,8 +44,13 @@ __all__ = [
 ]
 
 LASER_SCAN = "sensor_msgs/msg/LaserScan"
+LASER_SCANS = (LASER_SCAN, FOXGLOVE_LASER_SCAN)
 ODOMETRY = "nav_msgs/msg/Odometry"
-TF_MESSAGES = ("tf2_msgs/msg/TFMessage", "tf/msg/tfMessage")
+TF_MESSAGES = ("tf2_msgs/msg/TFMessage", "tf/msg/tfMessage", *FOXGLOVE_TF)
+ACCEPTED = (
+    "ROS 1 bags, ROS 2 bags and MCAP files of the ros2 profile (sensor_msgs/LaserScan) "
+    "or with Foxglove protobuf schemas (foxglove.LaserScan, as coopuq-dataset export writes)"
+)
 
 _MCAP_MAGIC = b"\x89MCAP"
 _SQLITE_MAGIC = b"SQLite format 3\x00"
@@ -48,7 +59,8 @@ _fail = recording_error
 
 
 def _sniff(path: Path) -> str:
-    """'ros1' or 'ros2' (rosbag2 directory, .db3 or .mcap) from the file's first bytes."""
+    """'ros1', 'ros2' (rosbag2 directory, .db3 or ros2 .mcap) or 'foxglove' (protobuf .mcap)
+    from the file's first bytes and an MCAP file's header."""
     if not path.exists():
         raise _fail(path, "no such file or directory")
     if path.is_dir():
@@ -65,10 +77,29 @@ def _sniff(path: Path) -> str:
     if head.startswith(_MCAP_MAGIC) or head.startswith(_SQLITE_MAGIC):
         if path.suffix not in (".mcap", ".db3"):
             raise _fail(path, "an MCAP or SQLite recording must be named .mcap or .db3")
-        return "ros2"
+        return _mcap_kind(path) if head.startswith(_MCAP_MAGIC) else "ros2"
     if not head:
         raise _fail(path, "the file is empty")
     raise _fail(path, f"not a ROS 1 bag, ROS 2 bag or MCAP file (starts with {head[:8]!r})")
+
+
+def _mcap_kind(path: Path) -> str:
+    """'ros2' for the ros2 profile, 'foxglove' for protobuf channels; anything else refused."""
+    try:
+        profile, encodings = mcap_profile(path)
+    except Exception as err:
+        reason = " ".join(str(err).split()) or type(err).__name__
+        raise _fail(path, f"unreadable MCAP file, truncated or corrupt? ({reason})") from None
+    if profile == "ros2" or (encodings and encodings <= {"cdr"}):
+        return "ros2"
+    if encodings == {"protobuf"}:
+        return "foxglove"
+    shown = ", ".join(sorted(encodings)) or "none"
+    raise _fail(
+        path,
+        f"an MCAP file of profile {profile!r} with message encodings {shown}; import reads "
+        f"{ACCEPTED}",
+    )
 
 
 def _stamp(msg: Any, log_ns: int) -> float:
@@ -97,14 +128,16 @@ class _AnySource:
 
 
 @contextmanager
-def _open(path: str | Path) -> Iterator[_AnySource | Ros1ChunkReader]:
+def _open(path: str | Path) -> Iterator[_AnySource | Ros1ChunkReader | FoxgloveMcapSource]:
     """Open a recording; any failure inside the block becomes a one-line RecordingError."""
     p = Path(path)
     kind = _sniff(p)
-    source: _AnySource | Ros1ChunkReader | None = None
+    source: _AnySource | Ros1ChunkReader | FoxgloveMcapSource | None = None
     try:
         try:
-            if kind == "ros1" and p.suffix != ".bag":
+            if kind == "foxglove":
+                source = FoxgloveMcapSource(p)
+            elif kind == "ros1" and p.suffix != ".bag":
                 source = Ros1ChunkReader(p)
             else:
                 source = _AnySource(p)
@@ -126,7 +159,7 @@ def _open(path: str | Path) -> Iterator[_AnySource | Ros1ChunkReader]:
     except RecordingError:
         raise
     except Exception as err:
-        what = {"ros1": "ROS 1 bag", "ros2": "ROS 2 bag / MCAP file"}[kind]
+        what = {"ros1": "ROS 1 bag", "ros2": "ROS 2 bag / MCAP file", "foxglove": "MCAP file"}[kind]
         reason = " ".join(str(err).split()) or type(err).__name__
         raise _fail(p, f"unreadable {what}, truncated or corrupt? ({reason})") from None
     finally:
@@ -139,11 +172,13 @@ def _topics_line(topics: dict[str, str]) -> str:
     return f"available: {listed}" if topics else "the recording has no topics"
 
 
-def _check_topic(path: str | Path, topics: dict[str, str], topic: str, msgtype: str) -> None:
+def _check_topic(
+    path: str | Path, topics: dict[str, str], topic: str, msgtypes: tuple[str, ...]
+) -> None:
     if topic not in topics:
         raise _fail(Path(path), f"no topic {topic!r}; {_topics_line(topics)}")
-    if topics[topic] != msgtype:
-        raise _fail(Path(path), f"topic {topic!r} is {topics[topic]}, not {msgtype}")
+    if topics[topic] not in msgtypes:
+        raise _fail(Path(path), f"topic {topic!r} is {topics[topic]}, not {' or '.join(msgtypes)}")
 
 
 def list_topics(path: str | Path) -> dict[str, str]:
@@ -163,12 +198,12 @@ def read_scans(path: str | Path, topic: str | None = None) -> RawScans:
     p = Path(path)
     with _open(p) as src:
         if topic is None:
-            scans = sorted(t for t, m in src.topics.items() if m == LASER_SCAN)
+            scans = sorted(t for t, m in src.topics.items() if m in LASER_SCANS)
             if len(scans) != 1:
                 what = "no LaserScan topic" if not scans else f"several LaserScan topics {scans}"
                 raise _fail(p, f"{what}; pass topic=...; {_topics_line(src.topics)}")
             topic = scans[0]
-        _check_topic(p, src.topics, topic, LASER_SCAN)
+        _check_topic(p, src.topics, topic, LASER_SCANS)
         msgs = [(_stamp(m, ns), m) for _, ns, m in src.messages({topic})]
     return assemble_scans(p, topic, msgs)
 
@@ -186,7 +221,7 @@ def read_odometry(path: str | Path, topic: str) -> tuple[np.ndarray, np.ndarray]
     """
     p = Path(path)
     with _open(p) as src:
-        _check_topic(p, src.topics, topic, ODOMETRY)
+        _check_topic(p, src.topics, topic, (ODOMETRY,))
         rows = [
             (
                 _stamp(m, ns),

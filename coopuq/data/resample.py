@@ -22,10 +22,12 @@ from coopuq.geometry import wrap_angle
 
 __all__ = [
     "Gap",
+    "covered_ticks",
     "interpolate_poses",
     "resample_beams",
     "resample_times",
     "split_at_gaps",
+    "true_runs",
     "valid_returns",
 ]
 
@@ -271,3 +273,19 @@ def interpolate_poses(stamps: np.ndarray, poses: np.ndarray, query: np.ndarray) 
     out = np.stack(cols, axis=-1)
     out[..., 2] = wrap_angle(out[..., 2])
     return out
+
+
+def covered_ticks(ticks: np.ndarray, stamps: np.ndarray, max_gap: float) -> np.ndarray:
+    """Ticks (Q,) with a pose sample within max_gap (a single sample covers every tick)."""
+    if stamps.size == 1:
+        return np.ones(ticks.size, bool)
+    s = np.sort(stamps)
+    hi = np.clip(np.searchsorted(s, ticks), 1, s.size - 1)
+    nearest = np.minimum(np.abs(ticks - s[hi - 1]), np.abs(s[hi] - ticks))
+    return nearest <= max_gap
+
+
+def true_runs(mask: np.ndarray) -> list[slice]:
+    """The maximal runs of True in a 1-D bool mask, as slices."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
+    return [slice(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2], strict=True)]
