@@ -67,16 +67,15 @@ def export_episode_mcap(
     on the file's clock. The file is written under a temporary name in the same directory and
     renamed once complete, so an error leaves neither a partial file nor the temporary one.
     """
-    angles = _scan_angles(layout)
-    _check_episode(ep, layout, grid_resolution)
-    times = _log_times(ep.timestamps, start_ns)
+    steps = EpisodeMessages(ep, layout, ground_truth, grid_resolution, start_ns=start_ns)
     path = Path(path)
     _remove_dead_exports(path)
     with atomic_write(path, OWNER) as tmp:
         with open(tmp, "xb") as stream:
             writer = Writer(stream)
-            writer.add_metadata("coopuq.episode", _metadata(ep, layout))
-            _write_steps(writer, ep, layout, angles, times, ground_truth, grid_resolution)
+            writer.add_metadata("coopuq.episode", steps.metadata())
+            for t in range(ep.num_steps):
+                steps.write(writer, t, steps.at(t))
             writer.finish()
     return path
 
@@ -153,40 +152,67 @@ def _metadata(ep: EpisodeData, layout: BeamLayout) -> dict[str, str]:
 # The per-step messages
 
 
-def _write_steps(
-    writer: Writer,
-    ep: EpisodeData,
-    layout: BeamLayout,
-    angles: tuple[float, float],
-    times: np.ndarray,
-    ground_truth: GroundTruth | None,
-    grid_resolution: float,
-) -> None:
-    """Write every step's messages, transforms first so the rest can be placed at once."""
-    scene = SceneStream(ep) if ep.world is not None or ep.goals is not None else None
-    max_range = np.float32(layout.max_range)
-    for t in range(ep.num_steps):
-        ns = int(times[t])
-        stamp = _timestamp(ns)
+class EpisodeMessages:
+    """An episode's messages step by step, as export writes them (and the forecast MCAP
+    writes them beside its forecasts): `at(t)` lists (topic, message) of step t, transforms
+    first so that the rest can be placed at once."""
+
+    def __init__(
+        self,
+        ep: EpisodeData,
+        layout: BeamLayout,
+        ground_truth: GroundTruth | None = None,
+        grid_resolution: float = 0.1,
+        *,
+        start_ns: int = 0,
+    ) -> None:
+        self.angles = _scan_angles(layout)
+        _check_episode(ep, layout, grid_resolution)
+        self.times = _log_times(ep.timestamps, start_ns)
+        self.ep, self.layout = ep, layout
+        self.ground_truth, self.grid_resolution = ground_truth, grid_resolution
+        self.scene = SceneStream(ep) if ep.world is not None or ep.goals is not None else None
+
+    def metadata(self) -> dict[str, str]:
+        return _metadata(self.ep, self.layout)
+
+    def stamp(self, t: int) -> Timestamp:
+        return timestamp(int(self.times[t]))
+
+    def at(self, t: int) -> list[tuple[str, object]]:
+        ep, stamp = self.ep, self.stamp(t)
+        max_range = np.float32(self.layout.max_range)
         robots = [int(i) for i in np.flatnonzero(ep.active[t])]
         messages: list[tuple[str, object]] = []
         if robots:
             messages.append(("/tf", _transforms(ep.poses[t], robots, stamp)))
-        if scene is not None:
-            messages.append(("/scene", scene.update(t, stamp)))
+        if self.scene is not None:
+            messages.append(("/scene", self.scene.update(t, stamp)))
         for i in robots:
             pose = PoseInFrame(timestamp=stamp, frame_id=WORLD_FRAME, pose=_pose(ep.poses[t, i]))
             messages.append((f"/robot_{i}/pose", pose))
-            scan = _laser_scan(ep.scans[t, i], max_range, angles, i, stamp)
+            scan = _laser_scan(ep.scans[t, i], max_range, self.angles, i, stamp)
             messages.append((f"/robot_{i}/scan", scan))
-            if ground_truth is not None:
-                grid = _grid(ground_truth(i, t), grid_resolution, i, stamp)
-                messages.append((f"/robot_{i}/ground_truth", grid))
+            if self.ground_truth is not None:
+                grid = self.ground_truth(i, t)
+                if np.ndim(grid) != 2 or np.shape(grid)[0] != np.shape(grid)[1]:
+                    raise ValueError(
+                        f"ground truth grids must be square (S, S), got shape {np.shape(grid)}"
+                    )
+                message = grid_message(
+                    np.asarray(grid)[None], ("occupancy",), self.grid_resolution, i, stamp
+                )
+                messages.append((f"/robot_{i}/ground_truth", message))
+        return messages
+
+    def write(self, writer: Writer, t: int, messages: list[tuple[str, object]]) -> None:
+        """Write `messages` at step t's log time."""
+        ns = int(self.times[t])
         for topic, message in messages:
             writer.write_message(topic, message, log_time=ns, publish_time=ns, sequence=t)
 
 
-def _timestamp(ns: int) -> Timestamp:
+def timestamp(ns: int) -> Timestamp:
     """A protobuf Timestamp for `ns` nanoseconds on the file's clock."""
     return Timestamp(seconds=ns // 1_000_000_000, nanos=ns % 1_000_000_000)
 
@@ -239,12 +265,16 @@ def _laser_scan(
     )
 
 
-def _grid(grid: np.ndarray, resolution: float, robot: int, stamp: Timestamp) -> Grid:
-    """An (S, S) ego-frame occupancy grid as a float32 Foxglove Grid centred on the robot."""
-    g = np.asarray(grid)
-    if g.ndim != 2 or g.shape[0] != g.shape[1]:
-        raise ValueError(f"ground truth grids must be square (S, S), got shape {g.shape}")
-    size = g.shape[0]
+def grid_message(
+    layers: np.ndarray, names: Sequence[str], resolution: float, robot: int, stamp: Timestamp
+) -> Grid:
+    """F ego-frame (S, S) layers (F, S, S) as one float32 Foxglove Grid of F fields, centred on
+    robot `robot`: its pose is the grid's lower-left corner (−S/2·res, −S/2·res), so that
+    layer[r, c] lands where docs/conventions.md puts it (columns along +x, rows along +y)."""
+    g = np.asarray(layers)
+    if g.ndim != 3 or g.shape[1] != g.shape[2] or g.shape[0] != len(names):
+        raise ValueError(f"grid layers must be (F, S, S) with F = {len(names)}, got {g.shape}")
+    fields, size = g.shape[0], g.shape[1]
     corner = -0.5 * size * resolution
     return Grid(
         timestamp=stamp,
@@ -252,8 +282,11 @@ def _grid(grid: np.ndarray, resolution: float, robot: int, stamp: Timestamp) -> 
         pose=offset_pose(corner, corner),
         column_count=size,
         cell_size=Vector2(x=resolution, y=resolution),
-        row_stride=4 * size,
-        cell_stride=4,
-        fields=[PackedElementField(name="occupancy", offset=0, type=PackedElementField.FLOAT32)],
-        data=np.ascontiguousarray(g, dtype="<f4").tobytes(),
+        row_stride=4 * fields * size,
+        cell_stride=4 * fields,
+        fields=[
+            PackedElementField(name=name, offset=4 * k, type=PackedElementField.FLOAT32)
+            for k, name in enumerate(names)
+        ],
+        data=np.ascontiguousarray(np.moveaxis(g, 0, -1), dtype="<f4").tobytes(),
     )
