@@ -11,9 +11,10 @@ presets), `train` (TrainConfig), `eval` (EvalConfig), `fusion` (FusionConfig); t
 presets set them; `window` (WindowConfig) and `episodes` (job=episodes) are plain nodes.
 job=policy reads `policy` (PolicyConfig, one YAML per Table II method, which also picks
 `algo`), `algo` (AlgoConfig: mappo, mappo_lag), `net` (PolicyNetConfig's presets), `cost`
-(eq. 12) and `rl` (RLConfig); job=navigate `navigate` (NavigateConfig) and the same `policy`. The
-nodes `coopuq-dataset build` shares (scale, seed, workers, out_dir, dataset) are its own
-schema, coopuq.data.build_config.BuildConfig, which RunConfig extends.
+(eq. 12) and `rl` (RLConfig); job=navigate `navigate` (NavigateConfig) and the same `policy`;
+job=forecast `forecast` (ForecastConfig) beside job=predict's nodes. The nodes
+`coopuq-dataset build` shares (scale, seed, workers, out_dir, dataset) are its own schema,
+coopuq.data.build_config.BuildConfig, which RunConfig extends.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from coopuq import checks, typed_config
 from coopuq.data.build_config import BuildConfig
 from coopuq.data.windows import WindowConfig
 from coopuq.jobs.episodes import EpisodesConfig
+from coopuq.jobs.forecast import ForecastConfig
 from coopuq.jobs.groups import SCHEMA, STORED_GROUPS
 from coopuq.jobs.navigate import NavigateConfig
 from coopuq.jobs.paper import PaperConfig
@@ -53,6 +55,7 @@ class RunConfig(BuildConfig):
     train: TrainConfig = field(default_factory=TrainConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     episodes: EpisodesConfig = field(default_factory=EpisodesConfig)  # job=episodes
+    forecast: ForecastConfig = field(default_factory=ForecastConfig)  # job=forecast
     policy: PolicyConfig = field(default_factory=PolicyConfig)  # job=policy: a Table II method
     algo: AlgoConfig = field(default_factory=AlgoConfig)  # job=policy: MAPPO(-Lagrangian)
     net: PolicyNetConfig = field(default_factory=PolicyNetConfig.demo)  # the policy's widths

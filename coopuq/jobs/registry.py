@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from coopuq.jobs import episodes, navigate, paper, policy, predict
+from coopuq.jobs import episodes, forecast, navigate, paper, policy, predict
 from coopuq.rl.config import PolicyConfig
 
 
@@ -62,6 +62,13 @@ JOBS: dict[str, Job] = {
             schema=navigate.NavigateConfig,
             run=navigate.run,
             summary="evaluate a Table II method (or NavMesh, ORCA) in and out of distribution",
+        ),
+        Job(
+            "forecast",
+            node="forecast",
+            schema=forecast.ForecastConfig,
+            run=forecast.run,
+            summary="the predictor's forecasts of a recording or dataset episode, as MCAP",
         ),
     )
 }

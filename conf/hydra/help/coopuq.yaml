@@ -34,6 +34,9 @@ template: |-
                options under paper.* (methods, baselines, seeds, policy_env_steps, episodes)
     predict    Table I for one fusion mode: dataset (cached) -> predictor training
                (cached) -> evaluation -> metrics.json; a sweep over fusion writes table1.{md,csv,tex}
+    forecast   the predictor of `fusion` (cached, trained if missing) over one episode of a
+               recording or dataset (forecast.input=PATH): forecasts, uncertainty, observed
+               future and SSIM/IoU as MCAP for Foxglove (forecast.out=FILE.mcap)
     episodes   simulate `scenario` episodes with `episodes.policy`, render the first, print
                every robot's events and the navigation statistics (SR, CR, TR, NT, PL, AA);
                its options: episodes.count, episodes.policy (navmesh, or orca: reciprocal
