@@ -19,6 +19,7 @@ from coopuq.jobs.forecast import step_seed
 from coopuq.jobs.registry import run_job
 from coopuq.models.checkpoint import save_predictor
 from coopuq.models.cooperative import CooperativePredictor
+from tests.conftest import REAL_FIXTURES
 from tests.dataset_fixtures import shared_tiny
 
 H, S = 5, 64
@@ -207,3 +208,53 @@ def test_an_unwritable_out_is_refused_before_the_predictor_is_loaded(made, tmp_p
         with pytest.raises(ValueError, match=needle):
             run_job(_config(tmp_path / "run", tiny, ckpt, f"forecast.out={out}"))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
+
+
+def test_the_shipped_layout_opens_channels_and_fields_the_mcap_has(made):
+    import json
+
+    from tests.conftest import PROJECT_ROOT
+
+    layout = json.loads((PROJECT_ROOT / "docs/foxglove/forecast_layout.json").read_text())
+    msgs = _read(made[3]["out"])
+    panels = layout["configById"]
+    assert {"3D", "Plot"} == {key.split("!")[0] for key in panels}
+    for key, panel in panels.items():
+        for topic, settings in panel.get("topics", {}).items():
+            assert topic in msgs, (key, topic)
+            if "colorField" in settings:
+                assert settings["colorField"] in FIELDS
+        for path in panel.get("paths", []):
+            topic, _, field = path["value"].partition(".")
+            name, index = field.rstrip("]").split("[")
+            assert topic in msgs and name in ("ssim", "iou") and int(index) < H
+
+    def leaves(node):
+        return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
+
+    assert sorted(leaves(layout["layout"])) == sorted(panels)
+
+
+@pytest.mark.skipif(
+    not REAL_FIXTURES.is_dir(), reason=f"real fixtures not found at {REAL_FIXTURES}"
+)
+def test_a_two_robot_recording_gets_both_robots_forecasts(made, tmp_path):
+    from tests.team_recordings import two_robots_one_mcap
+
+    _, _, ckpt, _ = made
+    rec = two_robots_one_mcap(tmp_path / "team.mcap", 30, 10**9)
+    cfg = _config(tmp_path / "run", rec, ckpt, "forecast.frame=map")
+    metrics = run_job(cfg)
+    msgs = _read(metrics["out"])
+    for robot in (0, 1):
+        # the robot is active where it has a scan; a forecast wherever its last 5 steps are
+        scans = np.array([lt for _, lt, _ in msgs[f"/robot_{robot}/scan"]])
+        steps = np.rint(scans / 1e8).astype(int)
+        on = np.zeros(steps.max() + H + 2, bool)
+        on[steps] = True
+        past = [t for t in range(4, len(on)) if on[t - 4 : t + 1].all()]
+        got = [int(round(lt / 1e8)) for _, lt, _ in msgs[f"/robot_{robot}/forecast"]]
+        assert got == past and len(past) > 10
+        observed = [t for t in past if on[t + 1 : t + H + 1].all()]
+        assert [int(round(lt / 1e8)) for _, lt, _ in msgs[f"/robot_{robot}/observed"]] == observed
+    assert "tf map" in metrics["source"]
