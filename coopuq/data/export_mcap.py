@@ -153,9 +153,9 @@ def _metadata(ep: EpisodeData, layout: BeamLayout) -> dict[str, str]:
 
 
 class EpisodeMessages:
-    """An episode's messages step by step, as export writes them (and the forecast MCAP
-    writes them beside its forecasts): `at(t)` lists (topic, message) of step t, transforms
-    first so that the rest can be placed at once."""
+    """An episode's messages step by step, as export writes them (and the forecast MCAP and
+    the live viewer send them beside theirs): `at(t)` lists (topic, message) of step t,
+    transforms first so that the rest can be placed at once."""
 
     def __init__(
         self,
@@ -165,13 +165,16 @@ class EpisodeMessages:
         grid_resolution: float = 0.1,
         *,
         start_ns: int = 0,
+        scene: SceneStream | None = None,
     ) -> None:
         self.angles = _scan_angles(layout)
         _check_episode(ep, layout, grid_resolution)
         self.times = _log_times(ep.timestamps, start_ns)
         self.ep, self.layout = ep, layout
         self.ground_truth, self.grid_resolution = ground_truth, grid_resolution
-        self.scene = SceneStream(ep) if ep.world is not None or ep.goals is not None else None
+        if scene is None and (ep.world is not None or ep.goals is not None):
+            scene = SceneStream(ep)
+        self.scene = scene  # a live viewer shares one across its one-step episodes
 
     def metadata(self) -> dict[str, str]:
         return _metadata(self.ep, self.layout)
@@ -187,7 +190,7 @@ class EpisodeMessages:
         if robots:
             messages.append(("/tf", _transforms(ep.poses[t], robots, stamp)))
         if self.scene is not None:
-            messages.append(("/scene", self.scene.update(t, stamp)))
+            messages.append(("/scene", self.scene.update(t, stamp, ep)))
         for i in robots:
             pose = PoseInFrame(timestamp=stamp, frame_id=WORLD_FRAME, pose=_pose(ep.poses[t, i]))
             messages.append((f"/robot_{i}/pose", pose))

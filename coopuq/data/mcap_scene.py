@@ -57,11 +57,14 @@ class SceneStream:
         self._static = _static_entities(ep.world, ep.goals)
         self._previous: set[str] = set()
 
-    def update(self, t: int, stamp: Timestamp) -> SceneUpdate:
-        """The scene at step t: static entities, active robots, present pedestrians."""
-        entities = self._static + _robot_entities(self._ep, t)
-        if self._ep.world is not None:
-            entities += _pedestrian_entities(self._ep.world, t)
+    def update(self, t: int, stamp: Timestamp, ep: EpisodeData | None = None) -> SceneUpdate:
+        """The scene at step t of `ep` (default: the stream's episode; a live stream passes each
+        step as a one-step episode of the same world): static entities, active robots, present
+        pedestrians, and deletions of what has disappeared since the last update."""
+        ep = self._ep if ep is None else ep
+        entities = self._static + _robot_entities(ep, t)
+        if ep.world is not None:
+            entities += _pedestrian_entities(ep.world, t)
         update = SceneUpdate()
         ids = {e.id for e in entities}
         for gone in sorted(self._previous - ids):

@@ -12,7 +12,8 @@ presets set them; `window` (WindowConfig) and `episodes` (job=episodes) are plai
 job=policy reads `policy` (PolicyConfig, one YAML per Table II method, which also picks
 `algo`), `algo` (AlgoConfig: mappo, mappo_lag), `net` (PolicyNetConfig's presets), `cost`
 (eq. 12) and `rl` (RLConfig); job=navigate `navigate` (NavigateConfig) and the same `policy`;
-job=forecast `forecast` (ForecastConfig) beside job=predict's nodes. The nodes
+job=forecast `forecast` (ForecastConfig) beside job=predict's nodes; `viewer` and `live`
+(LiveConfig) the live Foxglove view of job=episodes and job=navigate. The nodes
 `coopuq-dataset build` shares (scale, seed, workers, out_dir, dataset) are its own schema,
 coopuq.data.build_config.BuildConfig, which RunConfig extends.
 """
@@ -29,6 +30,7 @@ from coopuq.data.windows import WindowConfig
 from coopuq.jobs.episodes import EpisodesConfig
 from coopuq.jobs.forecast import ForecastConfig
 from coopuq.jobs.groups import SCHEMA, STORED_GROUPS
+from coopuq.jobs.live_view import LiveConfig
 from coopuq.jobs.navigate import NavigateConfig
 from coopuq.jobs.paper import PaperConfig
 from coopuq.jobs.predict import FusionConfig
@@ -39,6 +41,9 @@ from coopuq.models.sogmp import PredictorConfig
 from coopuq.rl.config import AlgoConfig, PolicyConfig, RLConfig
 from coopuq.rl.cost import CostConfig
 from coopuq.sim.scenarios import EnvConfig
+
+VIEWERS = ("none", "foxglove")
+VIEWER_JOBS = ("episodes", "navigate")  # the jobs that run episodes a viewer can watch
 
 
 @dataclass(frozen=True)
@@ -55,6 +60,8 @@ class RunConfig(BuildConfig):
     train: TrainConfig = field(default_factory=TrainConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     episodes: EpisodesConfig = field(default_factory=EpisodesConfig)  # job=episodes
+    viewer: str = "none"  # job=episodes|navigate: foxglove streams the episodes live (`live`)
+    live: LiveConfig = field(default_factory=LiveConfig)  # viewer=foxglove: address, pace
     forecast: ForecastConfig = field(default_factory=ForecastConfig)  # job=forecast
     policy: PolicyConfig = field(default_factory=PolicyConfig)  # job=policy: a Table II method
     algo: AlgoConfig = field(default_factory=AlgoConfig)  # job=policy: MAPPO(-Lagrangian)
@@ -70,6 +77,12 @@ class RunConfig(BuildConfig):
         super().__post_init__()
         job_named(self.job)
         checks.integer("threads", self.threads, minimum=1)
+        checks.choice("viewer", self.viewer, VIEWERS)
+        if self.viewer != "none" and self.job not in VIEWER_JOBS:
+            raise ValueError(
+                f"viewer={self.viewer}: only job={'|'.join(VIEWER_JOBS)} run episodes to watch "
+                f"(here job={self.job})"
+            )
 
 
 def register() -> None:

@@ -14,6 +14,7 @@ from coopuq import checks
 from coopuq.baselines.navmesh import NavMeshPolicy
 from coopuq.baselines.orca import OrcaPolicy
 from coopuq.io import write_json_atomic
+from coopuq.jobs import live_view
 from coopuq.metrics import robot_outcomes, summarize
 from coopuq.sim.env import CoopNavEnv
 from coopuq.sim.episode import EpisodeRecord, run_episode
@@ -106,28 +107,41 @@ def run(cfg: RunConfig) -> dict:
     options, render, env_cfg = cfg.episodes, cfg.episodes.render, cfg.scenario
     if render.active and render.format == "mp4":
         check_video_backend()
-    out = Path(cfg.out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     env = CoopNavEnv(env_cfg)
     policy = POLICIES[options.policy](rng=np.random.default_rng(cfg.seed))
+    act, reset, view = live_view.watch(cfg, env, policy)  # the viewer's errors: nothing written
     episodes, rendered = [], []
-    for k in tqdm(range(options.count), desc=f"{env_cfg.scenario} episodes", unit="ep"):
-        record = render.active and k < render.episodes
-        ep = run_episode(
-            env, policy, seed=cfg.seed + k, record_states=record, reset_policy=policy.reset
-        )
-        episodes.append(ep)
-        if record:
-            from coopuq.sim.render import save_episode
+    try:
+        out = Path(cfg.out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        for k in tqdm(range(options.count), desc=f"{env_cfg.scenario} episodes", unit="ep"):
+            record = render.active and k < render.episodes
+            ep = run_episode(env, act, seed=cfg.seed + k, record_states=record, reset_policy=reset)
+            episodes.append(ep)
+            if record:
+                rendered.append(_render(ep, out, k, render, env_cfg))
+    finally:
+        if view is not None:
+            view.close()
+    return _report_episodes(cfg, episodes, rendered, out)
 
-            path = save_episode(
-                ep.states,
-                out / f"episode_{k:03d}.{render.format}",
-                fps=int(round(1 / env_cfg.dt)),
-                size_px=render.size,
-            )
-            rendered.append(str(path))
-            ep.states.clear()
+
+def _render(ep: EpisodeRecord, out: Path, k: int, render: RenderConfig, env_cfg) -> str:
+    from coopuq.sim.render import save_episode
+
+    path = save_episode(
+        ep.states,
+        out / f"episode_{k:03d}.{render.format}",
+        fps=int(round(1 / env_cfg.dt)),
+        size_px=render.size,
+    )
+    ep.states.clear()
+    return str(path)
+
+
+def _report_episodes(cfg: RunConfig, episodes: list, rendered: list[str], out: Path) -> dict:
+    """Print the first episode's events and the statistics; write and return the metrics."""
+    env_cfg, options = cfg.scenario, cfg.episodes
     print(_describe(episodes[0], 0))
     stats = summarize(episodes)
     print(_format_summary(stats))

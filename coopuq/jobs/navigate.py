@@ -14,6 +14,10 @@ one. Every robot's outcome and trajectory becomes Table II's metrics with their 
 Wilson intervals (coopuq.metrics.navigation.table2_metrics), written to metrics.json
 (the schema: docs/navigate_metrics.md) with every robot's outcome, and the trajectories to
 trajectories_<scenario>.npz; a sweep's report merges the seeds into Table II.
+
+`viewer=foxglove` streams a baseline's episodes to the Foxglove app as they run
+(coopuq.jobs.live_view; one server per scenario). A trained policy acts in coopuq.rl.evaluate's
+batched loop, which has no per-step hook yet, so it is refused with the viewer.
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ from tqdm import tqdm
 
 from coopuq import checks
 from coopuq.io import write_json_atomic
+from coopuq.jobs.live_view import watch
 from coopuq.metrics.navigation import robot_outcomes, table2_metrics
 from coopuq.metrics.social import PERSONAL_SPACE
 from coopuq.rl.evaluate import evaluation_seed, policy_episodes, record_episode
@@ -96,14 +101,22 @@ def _baseline(method: str, seed: int):
     return POLICIES[method](rng=np.random.default_rng(seed))
 
 
-def baseline_episodes(method: str, env_cfg, options: NavigateConfig, on_episode) -> list:
+def baseline_episodes(
+    method: str, env_cfg, options: NavigateConfig, on_episode, cfg: RunConfig | None = None
+) -> list:
+    """The baseline's episodes one by one; with `cfg.viewer=foxglove` streamed live."""
     env = CoopNavEnv(env_cfg)
     policy = _baseline(method, options.seed)
+    act, reset, view = (policy, policy.reset, None) if cfg is None else watch(cfg, env, policy)
     out = []
-    for k in range(options.episodes):
-        seed = evaluation_seed(options.seed, k)
-        out.append(run_episode(env, policy, seed=seed, reset_policy=policy.reset))
-        on_episode(out[-1])
+    try:
+        for k in range(options.episodes):
+            seed = evaluation_seed(options.seed, k)
+            out.append(run_episode(env, act, seed=seed, reset_policy=reset))
+            on_episode(out[-1])
+    finally:
+        if view is not None:
+            view.close()
     return out
 
 
@@ -259,6 +272,11 @@ def run(cfg: RunConfig) -> dict:
     if skip is not None:
         print(f"navigate skipped: {skip}")
         return {"job": "navigate", "skipped": skip}
+    if cfg.viewer != "none" and not cfg.policy.is_baseline:
+        raise ValueError(
+            f"viewer={cfg.viewer}: job=navigate streams the baselines only (policy=navmesh|orca; "
+            f"here policy={cfg.policy.method}); job=episodes streams any scenario live"
+        )
     torch.set_num_threads(cfg.threads)
     options, method = cfg.navigate, cfg.policy.method
     out = Path(cfg.out_dir)
@@ -280,7 +298,7 @@ def run(cfg: RunConfig) -> dict:
         start = time.perf_counter()
         try:
             if trained is None:
-                episodes = baseline_episodes(method, env_cfg, options, progress)
+                episodes = baseline_episodes(method, env_cfg, options, progress, cfg)
             else:
                 episodes = policy_episodes(
                     actor,

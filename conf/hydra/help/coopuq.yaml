@@ -41,14 +41,17 @@ template: |-
                every robot's events and the navigation statistics (SR, CR, TR, NT, PL, AA);
                its options: episodes.count, episodes.policy (navmesh, or orca: reciprocal
                avoidance with the pedestrians' true states, privileged),
-               episodes.render.{enabled,format,size}
+               episodes.render.{enabled,format,size}; viewer=foxglove streams them live to
+               the Foxglove app (pip install 'coopuq[foxglove]'; options live.host, live.port,
+               live.pace=realtime|fast, live.wait_s, live.forecast)
     policy     train one Table II method's policy with the predictor in the loop (cached,
                resumable after a kill): progress.csv, learning_curves.png, metrics.json;
                options under policy.*, algo.*, net.*, cost.* (eq. 12) and rl.*
     navigate   evaluate one Table II method (training it first if it is not cached), NavMesh
                or ORCA on the test world and the three OOD worlds, the same episodes for
                every method: SR, CR, TR, NT, PL, AA, ITR, SD with intervals -> metrics.json;
-               options under navigate.* (scenarios, episodes, seed, delay, personal_space)
+               options under navigate.* (scenarios, episodes, seed, delay, personal_space);
+               viewer=foxglove streams a baseline's (navmesh, orca) episodes live
 
   Main config groups (GROUP=OPTION):
     scale      a preset of sizes for every group: smoke (seconds), demo (default, minutes), cpu, paper
