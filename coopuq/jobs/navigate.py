@@ -277,6 +277,10 @@ def run(cfg: RunConfig) -> dict:
             f"viewer={cfg.viewer}: job=navigate streams the baselines only (policy=navmesh|orca; "
             f"here policy={cfg.policy.method}); job=episodes streams any scenario live"
         )
+    if cfg.viewer == "foxglove":
+        from coopuq.data.foxglove_live import require_sdk
+
+        require_sdk()  # before the output directory is made
     torch.set_num_threads(cfg.threads)
     options, method = cfg.navigate, cfg.policy.method
     out = Path(cfg.out_dir)
