@@ -203,7 +203,9 @@ def test_live_forecasts_are_h_field_grids_in_the_robot_frame(tmp_path):
             assert abs(grid.cell_size.x - 0.1) < 1e-9
             assert abs(grid.pose.position.x + size * 0.05) < 1e-9  # centred on the robot
             cells = np.frombuffer(grid.data, np.float32)
-            assert cells.size == size * size * h and ((cells >= 0) & (cells <= 1)).all()
+            assert cells.size == size * size * h
+            # probabilities and entropy / ln 2 (eq. 9): float32 rounding reaches 1 + 1e-6 at p = 1/2
+            assert ((cells >= 0) & (cells <= 1 + 1e-5)).all()
 
 
 @needs_sdk

@@ -98,10 +98,23 @@ def _bind_error(host: str, port: int, err: Exception) -> ValueError:
 class LiveView:
     """A Foxglove WebSocket server for one job's episodes (see the module docstring)."""
 
-    def __init__(self, num_robots: int, host: str = "127.0.0.1", port: int = 8765) -> None:
+    def __init__(
+        self,
+        num_robots: int,
+        host: str = "127.0.0.1",
+        port: int = 8765,
+        extra_topics: dict | None = None,
+    ) -> None:
         foxglove = require_sdk()
         self._foxglove, self._context = foxglove, foxglove.Context()
         self.subscribed = threading.Event()
+        # every channel exists before the server listens, so a client's first advertisement
+        # holds them all (one added later reaches a connected client in a second message)
+        self.channels: dict = {}
+        topics = {"/tf": FrameTransforms, "/scene": SceneUpdate, "/actions": SceneUpdate}
+        for i in range(num_robots):
+            topics |= {f"/robot_{i}/pose": PoseInFrame, f"/robot_{i}/scan": LaserScan}
+        self.add_channels(topics | dict(extra_topics or {}))
         try:
             self.server = foxglove.start_server(
                 name="coopuq",
@@ -113,11 +126,6 @@ class LiveView:
         except (RuntimeError, OSError, ValueError) as err:
             raise _bind_error(host, port, err) from None
         self.host, self.port = host, self.server.port
-        self.channels: dict = {}
-        topics = {"/tf": FrameTransforms, "/scene": SceneUpdate, "/actions": SceneUpdate}
-        for i in range(num_robots):
-            topics |= {f"/robot_{i}/pose": PoseInFrame, f"/robot_{i}/scan": LaserScan}
-        self.add_channels(topics)
         self.scene: SceneStream | None = None
         self._arrows: set[str] = set()
 

@@ -55,6 +55,13 @@ class LiveConfig:
         checks.flag("live.forecast", self.forecast)
 
 
+def forecast_topics(num_robots: int) -> dict:
+    """{topic: message class} of `live.forecast`'s grids, one pair per robot."""
+    return {
+        f"/robot_{i}/{q}": Grid for i in range(num_robots) for q in ("forecast", "uncertainty")
+    }
+
+
 class _Forecaster:
     """Each ready robot's forecast at the live step (see the module docstring)."""
 
@@ -76,11 +83,6 @@ class _Forecaster:
         self.window, self.samples, self.seed = window, cfg.eval.samples, cfg.seed
         self.buffer = OnlineWindows.for_env(env, window, num_envs=1, seed=cfg.seed)
         self.fields = horizon_fields(window.future)
-
-    def topics(self, num_robots: int) -> dict:
-        return {
-            f"/robot_{i}/{q}": Grid for i in range(num_robots) for q in ("forecast", "uncertainty")
-        }
 
     def reset(self) -> None:
         self.buffer.reset(0)
@@ -144,13 +146,14 @@ def start(cfg: RunConfig, env, policy) -> tuple[LivePolicy, LiveView]:
     from coopuq.data.foxglove_live import LiveView
 
     live = cfg.live
-    view = LiveView(env.config.num_robots, live.host, live.port)  # before any predictor trains
+    n = env.config.num_robots
+    extra = forecast_topics(n) if live.forecast else None
+    view = LiveView(n, live.host, live.port, extra)  # before any predictor trains
     try:
         forecaster = None
         if live.forecast:
             env.reset(seed=cfg.seed)  # the buffer reads the world's beams; episodes reset again
             forecaster = _Forecaster(cfg, env)
-            view.add_channels(forecaster.topics(env.config.num_robots))
     except BaseException:
         view.close()
         raise
