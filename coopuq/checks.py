@@ -5,6 +5,8 @@
 - `integer`, `number`, `choice`, `flag`: the checks the job config dataclasses run in
   `__post_init__`; each raises a one-line ValueError naming the option as the user writes it
   (e.g. `train.max_steps`).
+- `plain_name`: a config value that becomes a file or directory name (a method, a scenario)
+  must be letters, digits, `_` and `-`: no `/`, `..`, absolute path or empty name.
 - `tuples_from_lists`: a frozen config's list fields as tuples (what OmegaConf builds them as).
 - `json_ready`: metrics made safe for strict JSON (NaN and infinities become null).
 """
@@ -13,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from collections.abc import Iterable
 
 import numpy as np
@@ -55,21 +58,48 @@ def _is_int(value) -> bool:
 
 
 def _is_number(value) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
+    """An int or float (not a bool) that a float can hold (10**400 cannot)."""
+    if not isinstance(value, (int, float)) or isinstance(value, bool):
+        return False
+    try:
+        float(value)
+    except OverflowError:
+        return False
+    return True
 
 
-def integer(name: str, value, minimum: int | None = None) -> int:
-    """`value` if it is an integer >= `minimum` (when given), else a ValueError naming `name`."""
+def integer(name: str, value, minimum: int | None = None, maximum: int | None = None) -> int:
+    """`value` if it is an integer >= `minimum` and <= `maximum` (when given), else a
+    ValueError naming `name` (the upper bounds are documented in coopuq.limits)."""
     if not _is_int(value) or (minimum is not None and value < minimum):
         what = {0: "a non-negative integer", 1: "a positive integer"}.get(
             minimum, "an integer" if minimum is None else f"an integer >= {minimum}"
         )
-        raise ValueError(f"{name} must be {what}, got {value!r}")
+        raise ValueError(f"{name} must be {what}, got {describe(value)}")
+    if maximum is not None and value > maximum:
+        raise ValueError(f"{name} must be at most {maximum:,} (coopuq.limits), got {describe(value)}")
     return value
 
 
-def number(name: str, value, minimum: float = 0.0, strict: bool = False) -> float:
-    """`value` if it is a finite number >= `minimum` (> when `strict`), else a ValueError."""
+PLAIN_NAME = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def plain_name(name: str, value) -> str:
+    """`value` if it is a plain name (letters, digits, `_`, `-`; at most 64 characters), else a
+    ValueError naming `name`: such values become parts of file paths."""
+    if not isinstance(value, str) or len(value) > 64 or not PLAIN_NAME.fullmatch(value):
+        raise ValueError(
+            f"{name} must be a plain name (letters, digits, _ and -, at most 64 characters; "
+            f"no '/', '..' or empty name), got {describe(value)}"
+        )
+    return value
+
+
+def number(
+    name: str, value, minimum: float = 0.0, strict: bool = False, maximum: float | None = None
+) -> float:
+    """`value` if it is a finite number >= `minimum` (> when `strict`) and <= `maximum` (when
+    given), else a ValueError."""
     if (
         not _is_number(value)
         or not math.isfinite(value)
@@ -77,7 +107,9 @@ def number(name: str, value, minimum: float = 0.0, strict: bool = False) -> floa
         or (strict and value == minimum)
     ):
         bound = f"> {minimum:g}" if strict else f">= {minimum:g}"
-        raise ValueError(f"{name} must be a finite number {bound}, got {value!r}")
+        raise ValueError(f"{name} must be a finite number {bound}, got {describe(value)}")
+    if maximum is not None and value > maximum:
+        raise ValueError(f"{name} must be at most {maximum:g} (coopuq.limits), got {value!r}")
     return value
 
 

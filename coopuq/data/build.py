@@ -20,7 +20,8 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from coopuq import __version__
+from coopuq import __version__, limits
+from coopuq.checks import describe
 from coopuq.data.collect import CollectConfig, collect_episode
 from coopuq.data.index import INDEX, shard_entry, window_samples
 from coopuq.data.inspect import check_episode
@@ -66,9 +67,13 @@ class DatasetConfigError(BuildError):
         self.key, self.problem = key, problem
 
 
-def _check_integer(key: str, value, minimum: int, why: str = "") -> None:
+def _check_integer(key: str, value, minimum: int, why: str = "", maximum: int | None = None):
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise DatasetConfigError(key, f"must be an integer ≥ {minimum}{why}, got {value!r}")
+        raise DatasetConfigError(key, f"must be an integer ≥ {minimum}{why}, got {describe(value)}")
+    if maximum is not None and value > maximum:
+        raise DatasetConfigError(
+            key, f"must be at most {maximum:,} (coopuq.limits), got {describe(value)}"
+        )
 
 
 @dataclass(frozen=True)
@@ -98,15 +103,15 @@ class DatasetConfig:
                 raise DatasetConfigError(
                     f"episodes.{split}", f"is not a split; splits are {sorted(SPLITS)}"
                 )
-            _check_integer(f"episodes.{split}", n, 0)
+            _check_integer(f"episodes.{split}", n, 0, maximum=limits.EPISODES)
         if sum(self.episodes.values()) == 0:
             raise DatasetConfigError("episodes", f"has no episodes to build: {self.episodes}")
-        _check_integer("past", self.past, 1)
-        _check_integer("future", self.future, 1)
+        _check_integer("past", self.past, 1, maximum=limits.FRAMES)
+        _check_integer("future", self.future, 1, maximum=limits.FRAMES)
         window = f" (one window: {self.past} past + {self.future} future)"
-        _check_integer("steps", self.steps, self.past + self.future, window)
-        _check_integer("episodes_per_shard", self.episodes_per_shard, 1)
-        _check_integer("seed", self.seed, 0)
+        _check_integer("steps", self.steps, self.past + self.future, window, limits.EPISODE_STEPS)
+        _check_integer("episodes_per_shard", self.episodes_per_shard, 1, maximum=1000)
+        _check_integer("seed", self.seed, 0, maximum=limits.SEED)
 
     def to_dict(self) -> dict:
         return json.loads(json.dumps(dataclasses.asdict(self)))

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from coopuq import checks, typed_config
+from coopuq import checks, limits, typed_config
 from coopuq.data.build import DatasetConfig
 from coopuq.paths import config_dir
 
@@ -36,8 +36,8 @@ class BuildConfig:
     dataset: DatasetConfig = field(default_factory=_default_dataset)
 
     def __post_init__(self):
-        checks.integer("seed", self.seed, minimum=0)
-        checks.integer("workers", self.workers, minimum=1)
+        checks.integer("seed", self.seed, minimum=0, maximum=limits.SEED)
+        checks.integer("workers", self.workers, minimum=1, maximum=limits.PROCESSES)
 
 
 def scale_names() -> list[str]:

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 from omegaconf import DictConfig
 
-from coopuq import checks, typed_config
+from coopuq import checks, limits, typed_config
 from coopuq.data.build_config import BuildConfig
 from coopuq.data.windows import WindowConfig
 from coopuq.jobs.episodes import EpisodesConfig
@@ -66,7 +66,12 @@ class RunConfig(BuildConfig):
 
         super().__post_init__()
         job_named(self.job)
-        checks.integer("threads", self.threads, minimum=1)
+        checks.integer("threads", self.threads, minimum=1, maximum=limits.PROCESSES)
+        if not isinstance(self.cache_dir, str) or not self.cache_dir.strip():
+            raise ValueError(
+                f"cache_dir must name a directory (it holds datasets and checkpoints), "
+                f"got {self.cache_dir!r}"
+            )
 
 
 def register() -> None:

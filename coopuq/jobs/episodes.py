@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from tqdm import tqdm
 
-from coopuq import checks
+from coopuq import checks, limits
 from coopuq.baselines.navmesh import NavMeshPolicy
 from coopuq.baselines.orca import OrcaPolicy
 from coopuq.io import write_json_atomic
@@ -37,8 +37,8 @@ class RenderConfig:
     def __post_init__(self):
         checks.flag("episodes.render.enabled", self.enabled)
         checks.choice("episodes.render.format", self.format, FORMATS)
-        checks.integer("episodes.render.episodes", self.episodes, minimum=0)
-        checks.integer("episodes.render.size", self.size, minimum=MIN_RENDER_SIZE)
+        checks.integer("episodes.render.episodes", self.episodes, 0, limits.EPISODES)
+        checks.integer("episodes.render.size", self.size, MIN_RENDER_SIZE, limits.RENDER_SIZE)
 
     @property
     def active(self) -> bool:
@@ -55,7 +55,7 @@ class EpisodesConfig:
     render: RenderConfig = field(default_factory=RenderConfig)
 
     def __post_init__(self):
-        checks.integer("episodes.count", self.count, minimum=1)
+        checks.integer("episodes.count", self.count, minimum=1, maximum=limits.EPISODES)
         if self.policy not in POLICIES:
             raise ValueError(
                 f"episodes.policy: unknown policy {self.policy!r}; available: {sorted(POLICIES)}"

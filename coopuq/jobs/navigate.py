@@ -30,7 +30,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from coopuq import checks
+from coopuq import checks, limits
 from coopuq.io import write_json_atomic
 from coopuq.metrics.navigation import robot_outcomes, table2_metrics
 from coopuq.metrics.social import PERSONAL_SPACE
@@ -73,16 +73,16 @@ class NavigateConfig:
                 raise ValueError(f"navigate.scenarios: unknown scenario {name!r}; known: {known}")
         if len(set(self.scenarios)) != len(self.scenarios):
             raise ValueError(f"navigate.scenarios lists a scenario twice: {self.scenarios}")
-        checks.integer("navigate.episodes", self.episodes, minimum=1)
-        checks.integer("navigate.seed", self.seed, minimum=0)
-        checks.integer("navigate.num_envs", self.num_envs, minimum=1)
+        checks.integer("navigate.episodes", self.episodes, minimum=1, maximum=limits.EPISODES)
+        checks.integer("navigate.seed", self.seed, minimum=0, maximum=limits.SEED)
+        checks.integer("navigate.num_envs", self.num_envs, minimum=1, maximum=limits.ENVS)
         checks.number("navigate.personal_space", self.personal_space, minimum=0.0)
         if self.delay is not None:
-            checks.integer("navigate.delay", self.delay, minimum=0)
+            checks.integer("navigate.delay", self.delay, minimum=0, maximum=limits.EPISODE_STEPS)
         if self.max_steps is not None:
-            checks.integer("navigate.max_steps", self.max_steps, minimum=1)
+            checks.integer("navigate.max_steps", self.max_steps, 1, limits.EPISODE_STEPS)
         checks.flag("navigate.record", self.record)
-        checks.integer("navigate.workers", self.workers, minimum=0)
+        checks.integer("navigate.workers", self.workers, minimum=0, maximum=limits.PROCESSES)
         if self.workers > self.num_envs:
             raise ValueError(
                 f"navigate.workers ({self.workers}) must not exceed navigate.num_envs "

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from coopuq import checks
+from coopuq import checks, limits
 from coopuq.io import write_json_atomic
 from coopuq.jobs.methods import method_config, method_names
 from coopuq.models.sogmp import DECODERS
@@ -60,12 +60,14 @@ class PaperConfig:
         if not self.seeds:
             raise ValueError("paper.seeds must list at least one training seed")
         for seed in self.seeds:
-            checks.integer("paper.seeds", seed, minimum=0)
+            checks.integer("paper.seeds", seed, minimum=0, maximum=limits.SEED)
         if self.policy_decoder is not None:
             checks.choice("paper.policy_decoder", self.policy_decoder, DECODERS)
+        bounds = {"policy_env_steps": 10**12, "episodes": limits.EPISODES}
         for name in ("policy_env_steps", "episodes", "max_steps"):
             if getattr(self, name) is not None:
-                checks.integer(f"paper.{name}", getattr(self, name), minimum=1)
+                most = bounds.get(name, limits.EPISODE_STEPS)
+                checks.integer(f"paper.{name}", getattr(self, name), minimum=1, maximum=most)
 
 
 def stages(cfg: RunConfig) -> list[tuple[str, str, RunConfig]]:

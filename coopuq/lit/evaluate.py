@@ -17,7 +17,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from coopuq import checks
+from coopuq import checks, limits
 from coopuq.comm import encode_features, encode_forecast, encode_scan
 from coopuq.data.windows import WindowConfig, WindowDataset
 from coopuq.metrics import KEYS, ForecastMeter
@@ -55,15 +55,17 @@ class EvalConfig:
             "fps_repeats",
             "bandwidth_steps",
         ):
-            checks.integer(f"eval.{name}", getattr(self, name), minimum=1)
-        checks.integer("eval.fps_warmup", self.fps_warmup, minimum=0)
-        checks.integer("eval.delay", self.delay, minimum=0)
+            checks.integer(f"eval.{name}", getattr(self, name), minimum=1, maximum=10**9)
+        checks.integer("eval.samples", self.samples, minimum=1, maximum=limits.SAMPLES)
+        checks.integer("eval.batch_size", self.batch_size, minimum=1, maximum=65_536)
+        checks.integer("eval.fps_warmup", self.fps_warmup, minimum=0, maximum=10**6)
+        checks.integer("eval.delay", self.delay, minimum=0, maximum=limits.FRAMES)
         for name in ("pose_noise", "heading_noise"):
             checks.number(f"eval.{name}", getattr(self, name))
         if not isinstance(self.seeds, tuple) or not self.seeds:
             raise ValueError(f"eval.seeds must be a non-empty list of seeds, got {self.seeds!r}")
         for seed in self.seeds:
-            checks.integer("eval.seeds", seed, minimum=0)
+            checks.integer("eval.seeds", seed, minimum=0, maximum=limits.SEED)
         checks.choice("eval.labels", self.labels, SCORED_LABELS)
         checks.flag("eval.oracle", self.oracle)
         checks.flag("eval.persistence", self.persistence)

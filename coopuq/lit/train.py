@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from coopuq import checks
+from coopuq import checks, limits
 from coopuq.data.windows import WindowConfig
 from coopuq.io import write_json_atomic
 from coopuq.models.checkpoint import CHECKPOINT, save_predictor
@@ -73,10 +73,11 @@ class TrainConfig:
     labels: str = "per_mode"
 
     def __post_init__(self):
-        for name in ("max_steps", "batch_size", "val_every", "val_windows"):
-            checks.integer(f"train.{name}", getattr(self, name), minimum=1)
-        for name in ("max_delay", "num_workers"):
-            checks.integer(f"train.{name}", getattr(self, name), minimum=0)
+        for name in ("max_steps", "val_every", "val_windows"):
+            checks.integer(f"train.{name}", getattr(self, name), minimum=1, maximum=10**9)
+        checks.integer("train.batch_size", self.batch_size, minimum=1, maximum=65_536)
+        checks.integer("train.max_delay", self.max_delay, minimum=0, maximum=limits.FRAMES)
+        checks.integer("train.num_workers", self.num_workers, 0, limits.PROCESSES)
         if self.max_time_s is not None:
             checks.number("train.max_time_s", self.max_time_s, strict=True)
         checks.number("train.lr", self.lr, strict=True)

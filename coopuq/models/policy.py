@@ -59,7 +59,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor, nn
 
-from coopuq import checks
+from coopuq import checks, limits
 from coopuq.models.convlstm import ConvLSTMCell
 from coopuq.models.recurrent_trunk import OBS_KEYS, RecurrentTrunk
 
@@ -123,21 +123,24 @@ class PolicyNetConfig:
             "gru_hidden",
             "action_dim",
         ):
-            checks.integer(f"{OPTION}.{name}", getattr(self, name), minimum=1)
-        checks.integer(f"{OPTION}.conv_kernel", self.conv_kernel, minimum=2)
+            checks.integer(f"{OPTION}.{name}", getattr(self, name), 1, limits.WIDTH)
+        checks.integer(f"{OPTION}.conv_kernel", self.conv_kernel, 2, limits.KERNEL)
         channels = self.conv_channels
         if (
             not isinstance(channels, tuple)
             or not channels
             or not all(map(checks.is_count, channels))
             or min(channels) < 1
+            or max(channels) > limits.WIDTH
+            or len(channels) > 8
         ):
             raise ValueError(
-                f"{OPTION}.conv_channels must be a non-empty list of positive integers, "
+                f"{OPTION}.conv_channels must be a list of 1 to 8 integers in "
+                f"[1, {limits.WIDTH}] (coopuq.limits), "
                 f"got {checks.describe(channels)}"
             )
-        checks.integer(f"{OPTION}.map_size", self.map_size, minimum=1)
-        checks.integer(f"{OPTION}.input_pool", self.input_pool, minimum=1)
+        checks.integer(f"{OPTION}.map_size", self.map_size, 1, limits.GRID)
+        checks.integer(f"{OPTION}.input_pool", self.input_pool, 1, limits.GRID)
         if self.map_size % (self.input_pool * 2 ** len(channels)):
             raise ValueError(
                 f"{OPTION}.map_size must be a multiple of input_pool · 2^{len(channels)} (one "
@@ -150,9 +153,10 @@ class PolicyNetConfig:
             )
         checks.flag(f"{OPTION}.channels_last", self.channels_last)
         log_std = checks.real_number(self.init_log_std)
-        if log_std is None or not math.isfinite(log_std):
+        if log_std is None or not abs(log_std) <= limits.LOG_STD:
             raise ValueError(
-                f"{OPTION}.init_log_std must be a finite number, "
+                f"{OPTION}.init_log_std must be a finite number in "
+                f"[-{limits.LOG_STD:g}, {limits.LOG_STD:g}] (coopuq.limits), "
                 f"got {checks.describe(self.init_log_std)}"
             )
 

@@ -33,7 +33,7 @@ from typing import NamedTuple
 import torch
 from torch import Tensor, nn
 
-from coopuq import checks
+from coopuq import checks, limits
 from coopuq.models.convlstm import ConvLSTMCell, LSTMState
 from coopuq.models.static_maps import STATIC_MAPS, static_map
 from coopuq.models.vae import (
@@ -70,10 +70,18 @@ class PredictorConfig:
     static_map: str = "mean"  # or "log_odds": the authors' binary map, encoder only
 
     def __post_init__(self):
+        checks.integer("predictor.size", self.size, 4, limits.GRID)
         if self.size % 4:
             raise ValueError(f"size must be a multiple of 4 (two stride-2 stages), got {self.size}")
-        if min(self.hidden, self.enc1, self.enc2, self.res_hidden, self.latent) < 1:
-            raise ValueError("all widths must be >= 1")
+        for name in ("hidden", "enc1", "enc2", "res_hidden", "latent"):
+            checks.integer(f"predictor.{name}", getattr(self, name), 1, limits.WIDTH)
+        checks.integer("predictor.kernel", self.kernel, 1, limits.KERNEL)
+        if self.kernel % 2 == 0:
+            raise ValueError(f"predictor.kernel must be odd (same-size ConvLSTM), got {self.kernel}")
+        checks.integer("predictor.res_layers", self.res_layers, 0, limits.LAYERS)
+        for name in ("past", "future"):
+            checks.integer(f"predictor.{name}", getattr(self, name), 1, limits.FRAMES)
+        checks.number("predictor.kl_weight", self.kl_weight, maximum=1e6)
         checks.choice("predictor.decoder", self.decoder, DECODERS)
         checks.choice("predictor.static_map", self.static_map, STATIC_MAPS)
 

@@ -14,9 +14,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from coopuq import checks
+from coopuq import checks, limits
 from coopuq.rl.lagrange import LagrangeConfig
 from coopuq.rl.observations import ObservationConfig
+from coopuq.sim.scenarios import scenario_path
 
 ALGORITHMS = ("mappo", "mappo_lag")
 OBSERVATIONS = ("perception", "prediction", "uncertainty")
@@ -84,6 +85,9 @@ class PolicyConfig:
     delay: int = 0  # message delay in steps during training (evaluation: 0 and 2)
 
     def __post_init__(self):
+        checks.plain_name("policy.method", self.method)  # part of the cache path
+        checks.integer("policy.samples", self.samples, minimum=1, maximum=limits.SAMPLES)
+        checks.integer("policy.delay", self.delay, minimum=0, maximum=limits.EPISODE_STEPS)
         checks.choice("policy.obs", self.obs, OBSERVATIONS)
         checks.flag("policy.uncertainty_fusion", self.uncertainty_fusion)
         if self.uncertainty_fusion and self.obs != "uncertainty":
@@ -151,22 +155,29 @@ class RLConfig:
     eval_seed: int = field(default=10_000, metadata={"artifact": False})  # not a training seed
 
     def __post_init__(self):
-        checks.integer("rl.num_envs", self.num_envs, minimum=1)
-        checks.integer("rl.workers", self.workers, minimum=0)
-        checks.integer("rl.rollout", self.rollout, minimum=1)
-        checks.integer("rl.total_env_steps", self.total_env_steps, minimum=1)
-        checks.integer("rl.checkpoint_every", self.checkpoint_every, minimum=1)
-        checks.integer("rl.seed", self.seed, minimum=0)
+        for name in ("scenario", "eval_scenario"):  # refused now, not after the training
+            scenario_path(checks.plain_name(f"rl.{name}", getattr(self, name)))
+        checks.integer("rl.num_envs", self.num_envs, minimum=1, maximum=limits.ENVS)
+        checks.integer("rl.workers", self.workers, minimum=0, maximum=limits.PROCESSES)
+        checks.integer("rl.rollout", self.rollout, minimum=1, maximum=limits.ROLLOUT)
+        if self.num_envs * self.rollout > limits.BUFFER_STEPS:
+            raise ValueError(
+                f"rl.num_envs × rl.rollout must be at most {limits.BUFFER_STEPS:,} steps in the "
+                f"rollout buffer (coopuq.limits), got {self.num_envs} × {self.rollout}"
+            )
+        checks.integer("rl.total_env_steps", self.total_env_steps, minimum=1, maximum=10**12)
+        checks.integer("rl.checkpoint_every", self.checkpoint_every, minimum=1, maximum=10**9)
+        checks.integer("rl.seed", self.seed, minimum=0, maximum=limits.SEED)
         if self.max_steps is not None:
-            checks.integer("rl.max_steps", self.max_steps, minimum=1)
+            checks.integer("rl.max_steps", self.max_steps, minimum=1, maximum=limits.EPISODE_STEPS)
         if self.max_time_s is not None:
             checks.number("rl.max_time_s", self.max_time_s, strict=True)
         checks.choice("rl.log", self.log, LOGGERS)
         checks.flag("rl.progress", self.progress)
         checks.flag("rl.plot", self.plot)
         checks.choice("rl.accelerator", self.accelerator, ("cpu", "cuda", "auto"))
-        checks.integer("rl.eval_episodes", self.eval_episodes, minimum=0)
-        checks.integer("rl.eval_seed", self.eval_seed, minimum=0)
+        checks.integer("rl.eval_episodes", self.eval_episodes, minimum=0, maximum=limits.EPISODES)
+        checks.integer("rl.eval_seed", self.eval_seed, minimum=0, maximum=limits.SEED)
 
     @property
     def iterations(self) -> int:

@@ -11,8 +11,11 @@ Which event wins when several coincide is fixed in `coopuq.sim.events`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, fields
 
+from coopuq import limits
+from coopuq.checks import real_number
 from coopuq.sim.events import COLLISION_HUMAN, COLLISION_OBSTACLE, COLLISION_ROBOT, GOAL
 
 
@@ -26,6 +29,15 @@ class RewardConfig:
     collision_human: float = -20.0
     progress_scale: float = 5.0  # f
     time_penalty: float = -0.1  # r_time
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = real_number(getattr(self, f.name))
+            if value is None or not math.isfinite(value) or abs(value) > limits.REWARD:
+                raise ValueError(
+                    f"reward.{f.name} must be a finite number of magnitude at most "
+                    f"{limits.REWARD:g} (coopuq.limits), got {getattr(self, f.name)!r}"
+                )
 
 
 def progress_reward(dist_before: float, dist_after: float, cfg: RewardConfig) -> float:

@@ -22,6 +22,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from coopuq import limits
 from coopuq.checks import describe, real_number
 from coopuq.geometry import rotate_vectors, wrap_angle
 
@@ -49,6 +50,11 @@ class RobotConfig:
             ):
                 least = ">= 0" if zero_ok else "> 0"
                 raise ValueError(f"robot.{f.name} must be a finite number {least}, got {value!r}")
+            if number > limits.SPEED:
+                raise ValueError(
+                    f"robot.{f.name} must be at most {limits.SPEED:g} (coopuq.limits), "
+                    f"got {value!r}"
+                )
 
 
 def clip_speed(velocity: np.ndarray, max_speed: float) -> np.ndarray:

@@ -14,7 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from coopuq.checks import is_count, real_number, tuples_from_lists
+from coopuq import limits
+from coopuq.checks import describe, is_count, real_number, tuples_from_lists
 from coopuq.paths import config_dir
 from coopuq.sim.layouts import (
     AUTHORS_ARENAS,
@@ -94,6 +95,12 @@ _RANGES = (
     "robot_goal_distance",
     "generated_size",
 )
+_COUNT_BOUNDS = {
+    "num_robots": limits.ROBOTS,
+    "num_beams": limits.BEAMS,
+    "max_steps": limits.TRUNCATION,
+    "max_neighbors": limits.ROBOTS,
+}
 _CHOICES = {
     "pedestrian_goal_rule": ("interval", "arrival"),
     "pedestrian_collision": ("body", "legs"),
@@ -145,11 +152,20 @@ def _check_env_config(cfg: EnvConfig) -> None:
             raise ValueError(
                 f"{name} must be a range [low, high] with 0 <= low <= high, got {[lo, hi]}"
             )
-    for name in ("num_robots", "num_beams", "max_steps", "max_neighbors"):
+    if cfg.num_pedestrians[1] > limits.PEDESTRIANS:
+        raise ValueError(
+            f"num_pedestrians must be at most {limits.PEDESTRIANS} (coopuq.limits), "
+            f"got {list(cfg.num_pedestrians)}"
+        )
+    for name, most in _COUNT_BOUNDS.items():
         value = getattr(cfg, name)
         least = 0 if name == "max_neighbors" else 1
         if not (is_count(value) and value >= least):
-            raise ValueError(f"{name} must be an integer >= {least}, got {value!r}")
+            raise ValueError(f"{name} must be an integer >= {least}, got {describe(value)}")
+        if value > most:
+            raise ValueError(
+                f"{name} must be at most {most:,} (coopuq.limits), got {describe(value)}"
+            )
     for name in ("dt", "max_range", "goal_radius"):
         value = real_number(getattr(cfg, name))
         if value is None or not (np.isfinite(value) and value > 0):
