@@ -77,7 +77,9 @@ def integer(name: str, value, minimum: int | None = None, maximum: int | None = 
         )
         raise ValueError(f"{name} must be {what}, got {describe(value)}")
     if maximum is not None and value > maximum:
-        raise ValueError(f"{name} must be at most {maximum:,} (coopuq.limits), got {describe(value)}")
+        raise ValueError(
+            f"{name} must be at most {maximum:,} (coopuq.limits), got {describe(value)}"
+        )
     return value
 
 

@@ -77,7 +77,7 @@ class PredictorConfig:
             checks.integer(f"predictor.{name}", getattr(self, name), 1, limits.WIDTH)
         checks.integer("predictor.kernel", self.kernel, 1, limits.KERNEL)
         if self.kernel % 2 == 0:
-            raise ValueError(f"predictor.kernel must be odd (same-size ConvLSTM), got {self.kernel}")
+            raise ValueError(f"predictor.kernel must be odd (same-size grids), got {self.kernel}")
         checks.integer("predictor.res_layers", self.res_layers, 0, limits.LAYERS)
         for name in ("past", "future"):
             checks.integer(f"predictor.{name}", getattr(self, name), 1, limits.FRAMES)
