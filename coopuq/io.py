@@ -11,6 +11,15 @@
 - `DirectoryLock(dir)`: an exclusive, non-blocking lock on a directory (flock on a lock file
   inside it that records the holder's process id); a second holder fails at once with a
   one-line `LockedError` naming the holder. The kernel releases it when the holder dies.
+  The lock file is opened without following a symbolic link (a link planted there would
+  otherwise have its target truncated).
+- `open_regular(path)`, `read_bytes(path, limit)`, `read_text(path, limit)`: what the project
+  reads must be a regular file (a FIFO would block, `/dev/zero` never ends), checked with
+  fstat before a byte is read, and no larger than `limit`; `follow=False` also refuses a
+  symbolic link. Each refusal is a one-line `UnsafeFileError` naming the path.
+- `read_json(path)`: `read_text`, parsed; every problem is a ValueError.
+- `inside(root, rel)`: whether `root/rel` resolves inside `root` with no symbolic link on the
+  way (what a cleanup may delete).
 """
 
 from __future__ import annotations
@@ -24,6 +33,7 @@ import os
 import re
 import secrets
 import shutil
+import stat
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -34,6 +44,98 @@ _TMP_RE = re.compile(r"^\.(?P<name>.+)\.coopuq-tmp-(?P<owner>[0-9A-Za-z_]+)-(?P<
 
 class LockedError(ValueError):
     """Another process holds the lock (message names the directory and the holder's pid)."""
+
+
+class UnsafeFileError(ValueError):
+    """A file the project would read or write is a link, not a regular file, or too large."""
+
+
+MiB = 1 << 20
+JSON_LIMIT = 64 * MiB  # index.json, build.json, DONE.json, metrics.json, model.json
+_NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
+_KINDS = {
+    stat.S_IFIFO: "a FIFO",
+    stat.S_IFCHR: "a character device",
+    stat.S_IFBLK: "a block device",
+    stat.S_IFSOCK: "a socket",
+    stat.S_IFDIR: "a directory",
+}
+
+
+def _open_error(path: Path, err: OSError, what: str) -> Exception:
+    if err.errno == errno.ELOOP:
+        return UnsafeFileError(
+            f"{path}: {what} is a symbolic link; coopuq does not follow one here"
+        )
+    return err
+
+
+def open_regular(path: Path, follow: bool = True, what: str = "the file") -> int:
+    """A read-only descriptor of the regular file `path`, checked before anything is read: a
+    FIFO, device, socket or directory (and, with `follow=False`, a symbolic link) is an
+    UnsafeFileError. O_NONBLOCK keeps the open itself from waiting on a FIFO's writer."""
+    path = Path(path)
+    flags = os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0)
+    try:
+        fd = os.open(path, flags | (0 if follow else _NOFOLLOW))
+    except OSError as err:
+        raise _open_error(path, err, what) from None
+    mode = os.fstat(fd).st_mode
+    if not stat.S_ISREG(mode):
+        os.close(fd)
+        kind = _KINDS.get(stat.S_IFMT(mode), "not a regular file")
+        raise UnsafeFileError(f"{path}: {what} is {kind}, not a regular file")
+    os.set_blocking(fd, True)
+    return fd
+
+
+def read_bytes(path: Path, limit: int = JSON_LIMIT, follow: bool = True, what: str = "the file"):
+    """The bytes of the regular file `path`, refused (UnsafeFileError) beyond `limit` bytes."""
+    fd = open_regular(path, follow, what)
+    with os.fdopen(fd, "rb") as f:
+        size = os.fstat(f.fileno()).st_size
+        data = f.read(limit + 1) if size <= limit else b""
+    if size > limit or len(data) > limit:
+        raise UnsafeFileError(
+            f"{path}: {what} holds {max(size, len(data)):,} bytes, more than the "
+            f"{limit:,} it may hold"
+        )
+    return data
+
+
+def read_text(path: Path, limit: int = JSON_LIMIT, follow: bool = True, what: str = "the file"):
+    """`read_bytes` decoded as UTF-8 (a UnicodeDecodeError is the caller's to name)."""
+    return read_bytes(path, limit, follow, what).decode("utf-8")
+
+
+def read_json(path: Path, limit: int = JSON_LIMIT, follow: bool = True, what: str = "the file"):
+    """The JSON in the regular file `path` (`read_text`'s checks); every problem, absurd
+    nesting included, is a ValueError (UnsafeFileError, UnicodeDecodeError, JSONDecodeError)."""
+    text = read_text(path, limit, follow, what)
+    try:
+        return json.loads(text)
+    except RecursionError:
+        raise ValueError(f"{path}: {what} is nested too deeply to read") from None
+
+
+def inside(root: Path, rel: str | Path) -> bool:
+    """Whether `root / rel` lies inside `root` with no symbolic link among its parents: what
+    a cleanup of `root` may delete (a link itself is deleted, not what it points to)."""
+    root = Path(root)
+    target = root / rel
+    try:
+        parent = target.parent.resolve(strict=False)
+        top = root.resolve(strict=False)
+    except (OSError, RuntimeError):
+        return False
+    if parent != top and top not in parent.parents:
+        return False
+    probe = root
+    for part in Path(rel).parts[:-1]:
+        probe = probe / part
+        if probe.is_symlink():
+            return False
+    return True
 
 
 def temporary_sibling(path: Path, owner: str = "io") -> Path:
@@ -160,13 +262,20 @@ class DirectoryLock:
 
     def holder(self) -> str:
         try:
-            return self.path.read_text().strip() or "unknown"
-        except OSError:
+            return read_text(self.path, limit=64, follow=False).strip() or "unknown"
+        except (OSError, ValueError):
             return "unknown"
 
     def acquire(self) -> DirectoryLock:
         self.directory.mkdir(parents=True, exist_ok=True)
-        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        flags = os.O_RDWR | os.O_CREAT | os.O_NONBLOCK | _NOFOLLOW | getattr(os, "O_CLOEXEC", 0)
+        try:
+            fd = os.open(self.path, flags, 0o644)
+        except OSError as err:
+            raise _open_error(self.path, err, "the lock file") from None
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            os.close(fd)
+            raise UnsafeFileError(f"{self.path}: the lock file is not a regular file")
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError as err:

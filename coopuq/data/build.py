@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -24,7 +25,7 @@ from coopuq import __version__, limits
 from coopuq.checks import describe
 from coopuq.data.collect import CollectConfig, collect_episode
 from coopuq.data.index import INDEX, shard_entry, window_samples
-from coopuq.data.inspect import check_episode
+from coopuq.data.inspect import check_episode, check_shard
 from coopuq.data.manifest import (
     MANIFEST,
     OWNER,
@@ -172,6 +173,20 @@ def build_shard(task: ShardTask, cfg: DatasetConfig, out: Path) -> str:
     return file_sha256(path)
 
 
+def _keeps(record: BuildRecord, path: Path, cfg: DatasetConfig) -> bool:
+    """Whether a rerun keeps the shard at `path`: its bytes match their record and its
+    episodes pass verify's checks (a record re-made to match a damaged shard blesses nothing);
+    a shard that fails them is removed, to be rebuilt, with a warning."""
+    if not record.is_complete(path.name):
+        return False
+    problems = check_shard(path, cfg.past, cfg.future)
+    if not problems:
+        return True
+    warnings.warn(f"{path}: fails verify ({problems[0]}); rebuilding it", stacklevel=2)
+    path.unlink()
+    return False
+
+
 def _check_workers(workers) -> int:
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise BuildError(f"workers must be an integer ≥ 1, got {workers!r}")
@@ -211,7 +226,7 @@ def build_dataset(cfg: DatasetConfig, out: Path, workers: int = 1, progress: boo
         for stale in stale_temporaries(out, OWNER):
             stale.unlink(missing_ok=True)
         tasks = plan(cfg)
-        todo = [t for t in tasks if not record.is_complete(t.name)]
+        todo = [t for t in tasks if not _keeps(record, out / t.name, cfg)]
         if todo:
             (out / INDEX).unlink(missing_ok=True)  # it would claim a dataset that is not whole
         total = sum(len(t.episodes) for t in tasks)

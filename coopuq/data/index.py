@@ -23,7 +23,7 @@ import numpy as np
 
 from coopuq.data.schema import LABELS_SCANS, LABELS_WORLD, SCHEMA_VERSION
 from coopuq.data.shards import ShardReader
-from coopuq.io import file_sha256
+from coopuq.io import UnsafeFileError, file_sha256, read_bytes
 
 INDEX = "index.json"
 SHARD_COUNTS = ("episodes", "steps", "samples", "bytes")
@@ -121,7 +121,9 @@ def load_index(root: Path) -> dict:
     if not path.is_file():
         raise DatasetIndexError(f"{root}: no {INDEX} (an unfinished build? rerun it to finish)")
     try:
-        index = json.loads(path.read_bytes())
+        index = json.loads(read_bytes(path, what=INDEX))
+    except UnsafeFileError as err:
+        raise DatasetIndexError(str(err)) from None
     except json.JSONDecodeError as err:
         raise DatasetIndexError(f"{path}: not valid JSON ({err.msg}, line {err.lineno})") from err
     except (ValueError, RecursionError) as err:  # bad encoding, absurd nesting

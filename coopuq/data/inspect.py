@@ -12,6 +12,7 @@ from coopuq.data.shards import ShardError, ShardReader, file_sha256
 
 __all__ = [
     "check_checksums",
+    "check_shard",
     "check_episode",
     "export_episode",
     "find_episode",
@@ -68,6 +69,26 @@ def info(root: Path) -> str:
     return "\n".join(lines)
 
 
+_KINDS = {"scans": "f", "poses": "f", "velocities": "f", "active": "b", "timestamps": "f"}
+
+
+def _world_problems(where: str, world) -> list[str]:
+    """The arena and obstacles of a simulated episode: finite, and the arena's sides > 0."""
+    problems = []
+    for side in ("width", "height"):
+        value = getattr(world, side)
+        if not (np.isfinite(value) and value > 0):
+            problems.append(f"{where}: world {side} must be a finite number > 0, got {value!r}")
+    for k, polygon in enumerate(world.obstacles):
+        if polygon.ndim != 2 or polygon.shape[1:] != (2,) or not np.all(np.isfinite(polygon)):
+            problems.append(f"{where}: obstacle {k} is not a finite (K, 2) polygon")
+            break
+    for field in ("human_position", "human_radius", "human_legs"):
+        if not np.all(np.isfinite(getattr(world, field))):
+            problems.append(f"{where}: world {field} contain NaN or inf")
+    return problems
+
+
 def check_episode(name: str, key: str, ep: EpisodeData, beams: int, max_range: float) -> list:
     """The problems `verify` finds in one episode (empty when sound); `build` and `import`
     run the same rules on what they are about to write."""
@@ -86,15 +107,26 @@ def check_episode(name: str, key: str, ep: EpisodeData, beams: int, max_range: f
                 f"{name}: episode {key}: {field} has shape "
                 f"{getattr(ep, field).shape}, expected {shape}"
             )
+    for field, kind in _KINDS.items():
+        if getattr(ep, field).dtype.kind != kind:
+            problems.append(
+                f"{name}: episode {key}: {field} has dtype {getattr(ep, field).dtype}, "
+                f"expected {'booleans' if kind == 'b' else 'floats'}"
+            )
     if problems:
         return problems
+    if not (np.isfinite(max_range) and max_range > 0):
+        return [f"{name}: max_range must be a finite number > 0, got {max_range!r}"]
     if not np.all(np.isfinite(ep.scans)) or ep.scans.min() < 0 or ep.scans.max() > max_range:
         problems.append(f"{name}: episode {key}: scans outside [0, {max_range}] or not finite")
-    if not np.all(np.isfinite(ep.poses)):
-        problems.append(f"{name}: episode {key}: poses contain NaN or inf")
+    for field in ("poses", "velocities", "timestamps"):
+        if not np.all(np.isfinite(getattr(ep, field))):
+            problems.append(f"{name}: episode {key}: {field} contain NaN or inf")
     if np.any(np.diff(ep.timestamps) <= 0):
         problems.append(f"{name}: episode {key}: timestamps are not increasing")
     if ep.world is not None:
+        problems += _world_problems(f"{name}: episode {key}", ep.world)
+    if ep.world is not None and not problems:
         m = ep.world.human_radius.shape[0]
         if ep.world.human_legs.shape != (t, m, 2, 3) or ep.world.human_position.shape != (t, m, 2):
             problems.append(
@@ -151,31 +183,43 @@ def check_checksums(root: Path) -> list[str]:
     return problems if index is None else _checksum_problems(root, index)[0]
 
 
-def _check_shard(root: Path, entry: dict, past: int, future: int) -> list[str]:
-    name = entry["file"]
-    reader = ShardReader(root / name)
+def _scan_shard(path: Path, past: int, future: int) -> tuple[list[str], dict | None]:
+    """(problems, counts of episodes, steps and samples) of one shard file, by verify's rules
+    (counts None when the shard cannot be read or has another schema)."""
+    name = path.name
+    reader = ShardReader(path)
     try:
         attrs = reader.attrs
         if attrs.get("schema_version") != SCHEMA_VERSION:
-            return [
-                f"{name}: schema version {attrs.get('schema_version')}, expected {SCHEMA_VERSION}"
-            ]
+            found = attrs.get("schema_version")
+            return [f"{name}: schema version {found}, expected {SCHEMA_VERSION}"], None
         layout = reader.layout
-        problems, samples, steps = [], 0, 0
-        keys = reader.episode_keys()
-        for key in keys:
+        problems, counts = [], {"episodes": 0, "steps": 0, "samples": 0}
+        for key in reader.episode_keys():
             ep = reader.episode(key)
             problems += check_episode(name, key, ep, layout.num_beams, layout.max_range)
-            samples += window_samples(ep.active, past, future)
-            steps += ep.active.shape[0]
-        for what, found in (("episodes", len(keys)), ("steps", steps), ("samples", samples)):
-            if found != entry[what]:
-                problems.append(f"{name}: {found} {what}, index says {entry[what]}")
-        return problems
+            counts["episodes"] += 1
+            counts["steps"] += ep.active.shape[0]
+            counts["samples"] += window_samples(ep.active, past, future)
+        return problems, counts
     except ShardError as err:
-        return [f"{name}: unreadable ({err})"]
+        return [f"{name}: unreadable ({err})"], None
     finally:
         reader.close()
+
+
+def check_shard(path: Path, past: int, future: int) -> list[str]:
+    """verify's checks of one shard's episodes, without an index: what a resumed build runs
+    on each shard it keeps (a checksum that matches says nothing about what it blesses)."""
+    return _scan_shard(Path(path), past, future)[0]
+
+
+def _check_shard(root: Path, entry: dict, past: int, future: int) -> list[str]:
+    problems, counts = _scan_shard(root / entry["file"], past, future)
+    for what, found in (counts or {}).items():
+        if found != entry[what]:
+            problems.append(f"{entry['file']}: {found} {what}, index says {entry[what]}")
+    return problems
 
 
 def verify(root: Path) -> list[str]:

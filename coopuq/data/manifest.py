@@ -27,7 +27,14 @@ from pathlib import Path
 from coopuq import __version__
 from coopuq.data.index import INDEX, DatasetIndexError, load_index
 from coopuq.data.schema import SCHEMA_VERSION
-from coopuq.io import LOCK_NAME, file_sha256, temporary_owner, write_json_atomic
+from coopuq.io import (
+    LOCK_NAME,
+    UnsafeFileError,
+    file_sha256,
+    read_bytes,
+    temporary_owner,
+    write_json_atomic,
+)
 
 MANIFEST = "build.json"
 OWNER = "build"  # the marker on this build's temporary files
@@ -63,10 +70,12 @@ def _ours(entry: Path) -> bool:
 def read_manifest(out: Path) -> dict | None:
     """build.json of `out` (None if absent), refusing one that is not a build record."""
     path = Path(out) / MANIFEST
-    if not path.exists():
+    if not path.exists() and not path.is_symlink():
         return None
     try:
-        data = json.loads(path.read_bytes())
+        data = json.loads(read_bytes(path, what=MANIFEST))
+    except UnsafeFileError as err:
+        raise BuildError(str(err)) from None
     except (ValueError, RecursionError) as err:
         raise BuildError(f"{path}: not a coopuq build record ({type(err).__name__})") from err
     if not isinstance(data, dict) or not isinstance(data.get("config_hash"), str):

@@ -21,6 +21,12 @@ Chunks hold consecutive steps of all robots, so reading a window in time order t
 two chunks. Files are written under a temporary name and renamed when complete, so a shard
 that exists under its final name is whole. A reader turns whatever a damaged file raises inside
 HDF5 into a `ShardError` naming the file.
+
+A shard must hold its own data: the reader refuses, before reading an array, a shard that is
+not a regular file, any soft or external link, any dataset stored in external files or mapped
+from others (a virtual dataset), an array declared larger than `MAX_ARRAY_BYTES`, and arrays of
+another kind than the schema's (integer poses, a float `active` mask) or obstacle offsets that
+point past the vertices.
 """
 
 from __future__ import annotations
@@ -28,6 +34,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
+import os
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
@@ -36,16 +43,36 @@ import numpy as np
 
 from coopuq import __version__
 from coopuq.data.schema import SCHEMA_VERSION, BeamLayout, EpisodeData, WorldTrack
-from coopuq.io import atomic_write, file_sha256
+from coopuq.io import atomic_write, file_sha256, open_regular
 
 __all__ = ["ShardError", "ShardReader", "config_hash", "file_sha256", "write_shard"]
 
 CHUNK_STEPS = 16
+MAX_ARRAY_BYTES = 2 << 30  # one episode's array; the paper's scans are 3.5 MB per episode
+# numpy dtype kinds of each episode array: f float, b bool (what the writer stores, or wider)
+_KINDS = {
+    "scans": "f",
+    "poses": "f",
+    "velocities": "f",
+    "active": "b",
+    "timestamps": "f",
+    "goals": "f",
+    "obstacle_vertices": "f",
+    "obstacle_offsets": "iu",
+    "human_position": "f",
+    "human_radius": "f",
+    "human_legs": "f",
+    "beam_angles": "f",
+}
 _COMPRESS = {"compression": "gzip", "compression_opts": 4, "shuffle": True}
 
 
 class ShardError(ValueError):
     """A shard that cannot be read or does not follow the schema (message names the file)."""
+
+
+class _SchemaError(ValueError):
+    """An array that breaks the schema (the reader adds the file's name)."""
 
 
 def config_hash(config: dict) -> str:
@@ -116,28 +143,86 @@ def write_shard(
     return path
 
 
+def _foreign_data(f: h5py.File) -> str | None:
+    """Why the open shard `f` does not hold its own data (a link or a dataset whose bytes live
+    elsewhere, an array too large to read), or None."""
+    problems: list[str] = []
+
+    def visit(name: str, link) -> None:
+        if problems:
+            return
+        if isinstance(link, h5py.SoftLink):
+            problems.append(f"/{name} is a soft link to {link.path}")
+        elif isinstance(link, h5py.ExternalLink):
+            problems.append(f"/{name} is an external link to {link.filename}")
+            return
+        obj = f.get(name)
+        if isinstance(obj, h5py.Dataset):
+            if obj.is_virtual:
+                problems.append(f"/{name} is a virtual dataset (its data lives in other files)")
+            elif obj.external:
+                problems.append(f"/{name} is stored in external files")
+            elif obj.size * obj.dtype.itemsize > MAX_ARRAY_BYTES:
+                problems.append(
+                    f"/{name} declares shape {obj.shape} ({obj.size * obj.dtype.itemsize:,} "
+                    f"bytes), more than the {MAX_ARRAY_BYTES:,} one array may hold"
+                )
+
+    f.visititems_links(visit)
+    return problems[0] if problems else None
+
+
+def _array(group: h5py.Group, name: str) -> np.ndarray:
+    """`group[name]` read whole, refused unless its dtype is of the schema's kind."""
+    ds = group[name]
+    if not isinstance(ds, h5py.Dataset) or ds.dtype.kind not in _KINDS[name]:
+        kind = ds.dtype if isinstance(ds, h5py.Dataset) else type(ds).__name__
+        raise _SchemaError(f"{ds.name} has dtype {kind}; the schema stores {_KIND_NAMES[name]}")
+    return ds[()]
+
+
+_KIND_NAMES = {
+    name: {"f": "floats", "b": "booleans", "iu": "integers"}[k] for name, k in _KINDS.items()
+}
+
+
+def _obstacles(verts: np.ndarray, offsets: np.ndarray, where: str) -> list[np.ndarray]:
+    if (
+        offsets.ndim != 1
+        or offsets.size == 0
+        or offsets[0] != 0
+        or offsets[-1] != len(verts)
+        or np.any(np.diff(offsets) < 0)
+    ):
+        raise _SchemaError(
+            f"{where}/obstacle_offsets must rise from 0 to the {len(verts)} obstacle vertices, "
+            f"got {offsets.tolist()[:8]}"
+        )
+    return [verts[a:b] for a, b in zip(offsets[:-1], offsets[1:], strict=True)]
+
+
 def _read_episode(group: h5py.Group) -> EpisodeData:
     world = None
     if "world" in group:
         wg = group["world"]
-        verts, offsets = wg["obstacle_vertices"][()], wg["obstacle_offsets"][()]
+        verts, offsets = _array(wg, "obstacle_vertices"), _array(wg, "obstacle_offsets")
         world = WorldTrack(
             width=float(wg.attrs["width"]),
             height=float(wg.attrs["height"]),
-            obstacles=[verts[a:b] for a, b in zip(offsets[:-1], offsets[1:], strict=True)],
-            human_position=wg["human_position"][()],
-            human_radius=wg["human_radius"][()],
-            human_legs=wg["human_legs"][()],
+            obstacles=_obstacles(verts, offsets, wg.name),
+            human_position=_array(wg, "human_position"),
+            human_radius=_array(wg, "human_radius"),
+            human_legs=_array(wg, "human_legs"),
         )
     meta = {k: (v.item() if hasattr(v, "item") else v) for k, v in group.attrs.items()}
     events = json.loads(meta.pop("events", "[]"))
     return EpisodeData(
-        scans=group["scans"][()],
-        poses=group["poses"][()],
-        velocities=group["velocities"][()],
-        active=group["active"][()],
-        timestamps=group["timestamps"][()],
-        goals=group["goals"][()] if "goals" in group else None,
+        scans=_array(group, "scans"),
+        poses=_array(group, "poses"),
+        velocities=_array(group, "velocities"),
+        active=_array(group, "active"),
+        timestamps=_array(group, "timestamps"),
+        goals=_array(group, "goals") if "goals" in group else None,
         events=events,
         world=world,
         meta=meta,
@@ -168,6 +253,8 @@ class ShardReader:
             yield
         except ShardError:
             raise
+        except _SchemaError as err:
+            raise ShardError(f"{self.path}: {err}") from None
         except _READ_ERRORS as err:
             problem = f"{type(err).__name__}: {err}"
             raise ShardError(f"{self.path}: cannot read {what} ({problem})") from err
@@ -176,9 +263,18 @@ class ShardReader:
     def file(self) -> h5py.File:
         if self._file is None:
             try:
-                self._file = h5py.File(self.path, "r")
+                os.close(open_regular(self.path, what="the shard"))  # a FIFO would block
+                handle = h5py.File(self.path, "r")
             except _READ_ERRORS as err:
                 raise ShardError(f"{self.path}: not a readable HDF5 shard ({err})") from err
+            try:
+                foreign = _foreign_data(handle)
+            except _READ_ERRORS as err:
+                foreign = f"its structure cannot be read ({type(err).__name__}: {err})"
+            if foreign:
+                handle.close()
+                raise ShardError(f"{self.path}: a shard must hold its own data: {foreign}")
+            self._file = handle
         return self._file
 
     def close(self) -> None:
@@ -195,8 +291,14 @@ class ShardReader:
     @property
     def layout(self) -> BeamLayout:
         with self._reading("its beam layout"):
-            angles = np.asarray(self.file["beam_angles"][()], dtype=np.float64)
-            return BeamLayout(angles, float(self.file.attrs["max_range"]))
+            angles = np.asarray(_array(self.file, "beam_angles"), dtype=np.float64)
+            max_range = float(self.file.attrs["max_range"])
+            if not (np.isfinite(max_range) and max_range > 0) or not np.all(np.isfinite(angles)):
+                raise ShardError(
+                    f"{self.path}: max_range must be a finite number > 0 and beam_angles "
+                    f"finite, got max_range {max_range!r}"
+                )
+            return BeamLayout(angles, max_range)
 
     def episode_keys(self) -> list[str]:
         with self._reading("its episode list"):

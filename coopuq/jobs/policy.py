@@ -105,7 +105,8 @@ class TrainedPolicy:
     def actor(self, seed: int) -> Actor:
         torch.manual_seed(seed)
         actor = Actor(self.setup.net)
-        state = load_policy_state(self.directory / "policy.pt", self.trained_as)
+        path = self.directory / "policy.pt"
+        state = load_policy_state(path, self.trained_as, actor.state_dict())
         actor.load_state_dict(state)
         return actor.eval()
 

@@ -24,7 +24,7 @@ from pathlib import Path, PurePosixPath
 
 from filelock import FileLock
 
-from coopuq.io import file_sha256, write_json_atomic
+from coopuq.io import UnsafeFileError, file_sha256, inside, read_text, write_json_atomic
 
 DONE = "DONE.json"
 OWNER = "cache"
@@ -61,6 +61,16 @@ def _summary(problems: list[str]) -> str:
     return f"{problems[0]}{more}"
 
 
+def _entry_lock(entry: Path) -> FileLock:
+    """The lock beside a cache entry; a symbolic link planted as the lock or as the entry is
+    refused in one line (the lock would truncate the link's target)."""
+    lock = Path(str(entry) + ".lock")
+    for path, what in ((lock, "the cache entry's lock"), (entry, "a cache entry")):
+        if path.is_symlink():
+            raise UnsafeFileError(f"{path}: {what} is a symbolic link; coopuq does not follow it")
+    return FileLock(str(lock))
+
+
 @dataclass(frozen=True)
 class Damage:
     """Why an entry cannot be reused, and which of its files to delete before rebuilding
@@ -86,8 +96,8 @@ class ArtifactStore:
         """None if the done entry `key` is sound, else what is wrong with it."""
         path = self.path(key)
         try:
-            done = json.loads((path / DONE).read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+            done = json.loads(read_text(path / DONE, follow=False, what=DONE))
+        except (OSError, ValueError) as err:  # UnsafeFileError, JSON and UTF-8 errors too
             return Damage(f"{DONE} unreadable: {err}")
         recorded = done.get("files") if isinstance(done, dict) else None
         if not isinstance(recorded, dict) or not recorded:
@@ -99,7 +109,9 @@ class ArtifactStore:
         broken = {}
         for rel, digest in recorded.items():
             file = path / rel
-            if not file.is_file():
+            if file.is_symlink() or not inside(path, rel):
+                broken[rel] = f"{rel} is a symbolic link or lies behind one"
+            elif not file.is_file():
                 broken[rel] = f"{rel} missing"
             elif file_sha256(file) != digest:
                 broken[rel] = f"{rel} changed since it was built"
@@ -126,7 +138,8 @@ class ArtifactStore:
             shutil.rmtree(path)
             return
         for rel in damage.files:
-            (path / rel).unlink(missing_ok=True)
+            if inside(path, rel):  # never through a link to someone else's directory
+                (path / rel).unlink(missing_ok=True)
 
     def get_or_build(
         self,
@@ -149,7 +162,7 @@ class ArtifactStore:
         """
         path = self.path(key)
         Path(self.root).mkdir(parents=True, exist_ok=True)
-        with FileLock(str(path) + ".lock"):
+        with _entry_lock(path):
             if self.is_done(key):
                 damage = self.damage(key, reuse_check or check)
                 if damage is None:
@@ -182,5 +195,5 @@ class ArtifactStore:
         )
 
     def discard(self, key: str) -> None:
-        with FileLock(str(self.path(key)) + ".lock"):
+        with _entry_lock(self.path(key)):
             shutil.rmtree(self.path(key), ignore_errors=True)

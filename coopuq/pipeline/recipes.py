@@ -18,6 +18,7 @@ from coopuq.data.build import DatasetConfig, build_dataset
 from coopuq.data.inspect import check_checksums, verify
 from coopuq.data.windows import WindowConfig
 from coopuq.lit.train import TrainConfig, train_predictor
+from coopuq.models.checkpoint import check_predictor
 from coopuq.models.sogmp import PredictorConfig
 from coopuq.pipeline.artifacts import Check, artifact_key
 
@@ -98,4 +99,5 @@ def predictor_recipe(
         build=lambda out: train_predictor(
             dataset_dir, out, predictor, trained_as, window, train, seed
         ),
+        check=check_predictor,  # finite weights: a loss gone NaN is never marked done
     )

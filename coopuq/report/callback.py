@@ -7,7 +7,6 @@ for `navigate`). Jobs with no reporter (`episodes`, `policy`) are skipped.
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -15,6 +14,7 @@ from pathlib import Path
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig
 
+from coopuq.io import UnsafeFileError, read_json
 from coopuq.report.pace import job_name, pace_line, sweep_plan
 
 
@@ -84,11 +84,14 @@ def scan_jobs(sweep_dir: Path) -> tuple[list[str], list[tuple[Path, str]]]:
     names, bad = set(), []
     for path in sorted(Path(sweep_dir).rglob("metrics.json")):
         try:
-            data = json.loads(path.read_text(encoding="utf-8"))
+            data = read_json(path, what="metrics.json")
         except OSError as err:
             bad.append((path, f"not readable ({type(err).__name__})"))
             continue
-        except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        except UnsafeFileError as err:
+            bad.append((path, str(err).removeprefix(f"{path}: ")))
+            continue
+        except ValueError as err:  # UnicodeDecodeError, JSONDecodeError, absurd nesting
             bad.append((path, f"not valid JSON ({type(err).__name__})"))
             continue
         if isinstance(data, dict) and isinstance(data.get("job"), str):

@@ -10,11 +10,11 @@ fusion). Both recorded the same seeded episode, so the rows differ only by the p
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
+from coopuq.io import read_json
 from coopuq.report.fig5 import EpisodeFrames, write_fig5
 
 LEFT = (("cmarl_uncertainty", "none"), ("prediction", "none"), ("navmesh", "none"))
@@ -35,10 +35,10 @@ def recordings(sweep_dir: Path) -> dict[tuple[str, str], Path]:
     for path in sorted(Path(sweep_dir).rglob("fig5_episode.json")):
         metrics = path.parent / "metrics.json"
         try:
-            data = json.loads(metrics.read_text(encoding="utf-8"))
+            data = read_json(metrics, what="metrics.json")
         except (OSError, ValueError):
             continue
-        if data.get("job") != "navigate":
+        if not isinstance(data, dict) or data.get("job") != "navigate":
             continue
         key = (str(data.get("method")), str(data.get("fusion")))
         seed = int(data.get("seed") or 0)
@@ -59,7 +59,7 @@ def _arrays(value):
 
 
 def load_frames(directory: Path, title: str) -> EpisodeFrames:
-    data = json.loads((directory / "fig5_episode.json").read_text(encoding="utf-8"))
+    data = read_json(directory / "fig5_episode.json", what="fig5_episode.json")
     states = []
     for st in data["states"]:
         st = dict(st)

@@ -24,7 +24,7 @@ import json
 import math
 from pathlib import Path
 
-from coopuq.io import write_text_atomic
+from coopuq.io import read_json, write_text_atomic
 from coopuq.report.paper import METHOD_NAMES, ORDER, TABLE1
 
 CONDITIONS = ("no_delay", "delay", "noise")
@@ -35,7 +35,7 @@ Cell = tuple[float, float | None]  # mean, std (None: not known)
 
 def _read_metrics(path: Path) -> dict:
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
+        data = read_json(path, what="metrics.json")
     except (UnicodeDecodeError, json.JSONDecodeError) as err:
         raise ValueError(f"{path}: not valid JSON ({err})") from None
     if not isinstance(data, dict):

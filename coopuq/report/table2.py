@@ -27,14 +27,13 @@ the field.
 
 from __future__ import annotations
 
-import json
 import math
 import statistics
 from collections.abc import Callable
 from pathlib import Path
 
 from coopuq.checks import describe, integer, real_number
-from coopuq.io import write_text_atomic
+from coopuq.io import read_json, write_text_atomic
 from coopuq.metrics.intervals import wilson_interval
 from coopuq.report.paper import OOD_SCENARIOS, TABLE2, TABLE2_NAMES, TABLE2_ORDER
 
@@ -118,8 +117,8 @@ def collect(sweep_dir: Path, skipped: Callable[[str], None] = print) -> list[dic
     jobs = []
     for path in sorted(Path(sweep_dir).rglob("metrics.json")):
         try:
-            data = json.loads(path.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+            data = read_json(path, what="metrics.json")
+        except (OSError, ValueError):
             continue  # reported by coopuq.report.callback.jobs_in
         if not isinstance(data, dict) or data.get("job") != JOB:
             continue

@@ -9,7 +9,10 @@ Two kinds, both read with `torch.load(weights_only=True)` after the sha256 the J
 - the trained policy, `policy.{pt,json}`: the actor's weights and what it was trained as
   (network widths, observation variant, cooperation), which the navigation job loads.
 
-A checkpoint whose recorded config differs from the run's is refused with the differences.
+A checkpoint whose recorded config differs from the run's is refused with the differences;
+one that is a symbolic link or not a regular file, holds NaN or infinite values, or (the
+trained policy) other keys or shapes than the actor's is refused in one line, whatever its
+checksum says (coopuq.models.checkpoint).
 """
 
 from __future__ import annotations
@@ -25,7 +28,10 @@ from coopuq.models.checkpoint import (
     CheckpointError,
     CheckpointMismatchError,
     _differences,
-    load_weights_only,
+    check_finite,
+    check_state,
+    read_meta,
+    read_verified,
 )
 
 TRAINING_FORMAT = "coopuq-policy-training"
@@ -48,26 +54,18 @@ def _write(path: Path, state: dict, meta: dict, fmt: str) -> Path:
 def _read(path: Path, fmt: str) -> tuple[dict, dict]:
     """(meta, state) of a checkpoint written by `_write`, or a one-line CheckpointError."""
     meta_path = path.with_suffix(".json")
-    try:
-        meta = json.loads(meta_path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise CheckpointError(f"{meta_path}: no such checkpoint config") from None
-    except (UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise CheckpointError(f"{meta_path}: not valid JSON ({err})") from None
+    if not meta_path.exists() and not meta_path.is_symlink():
+        raise CheckpointError(f"{meta_path}: no such checkpoint config")
+    meta = read_meta(meta_path)
     if not isinstance(meta, dict) or meta.get("format") != fmt:
         raise CheckpointError(f"{meta_path}: not a {fmt} checkpoint")
     if meta.get("version") != FORMAT_VERSION:
         raise CheckpointError(f"{meta_path}: format version {meta.get('version')!r}")
-    weights = path.with_name(str(meta.get("weights")))
-    try:
-        digest = file_sha256(weights)
-    except OSError as err:
-        raise CheckpointError(f"{weights}: cannot be read ({err.strerror or err})") from None
-    if digest != meta.get("sha256"):
-        raise CheckpointError(f"{weights}: checksum mismatch: the file changed or is truncated")
-    state = load_weights_only(weights)
+    weights = path.with_name(Path(str(meta.get("weights"))).name)
+    state = read_verified(weights, meta.get("sha256"))
     if not isinstance(state, dict):
         raise CheckpointError(f"{weights}: not a dict of tensors")
+    check_finite(weights, state)
     return meta, state
 
 
@@ -101,8 +99,8 @@ def load_training_state(directory: Path, config: dict) -> tuple[int, dict] | Non
     if not latest.is_file():
         return None
     try:
-        name = json.loads(latest.read_text(encoding="utf-8"))["checkpoint"]
-    except (ValueError, KeyError, TypeError) as err:
+        name = read_meta(latest)["checkpoint"]
+    except (KeyError, TypeError) as err:
         raise CheckpointError(f"{latest}: not a checkpoint pointer ({err})") from None
     path = Path(directory) / Path(str(name)).name
     meta, state = _read(path, TRAINING_FORMAT)
@@ -116,13 +114,16 @@ def save_policy(path: Path, actor: torch.nn.Module, trained_as: dict) -> Path:
     return _write(Path(path), state, {"trained_as": trained_as}, POLICY_FORMAT)
 
 
-def load_policy_state(path: Path, trained_as: dict) -> dict:
-    """The actor state dict saved at `path`, refused if it was trained as something else."""
+def load_policy_state(path: Path, trained_as: dict, expected: dict | None = None) -> dict:
+    """The actor state dict saved at `path`, refused if it was trained as something else or,
+    given `expected` (the actor's own state dict), holds other keys, shapes or dtypes."""
     path = Path(path)
-    if not path.is_file():
+    if not path.is_file() and not path.is_symlink():
         raise FileNotFoundError(f"{path}: no such policy checkpoint")
     meta, state = _read(path, POLICY_FORMAT)
     _check_config(path, meta.get("trained_as"), trained_as)
-    if not all(isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in state.items()):
-        raise CheckpointError(f"{path}: not a state dict of tensors")
-    return state
+    if expected is None:
+        if not all(isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in state.items()):
+            raise CheckpointError(f"{path}: not a state dict of tensors")
+        return state
+    return check_state(path, state, expected, "the policy")

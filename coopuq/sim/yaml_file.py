@@ -1,8 +1,10 @@
 """Reading the simulator's YAML files (scenes, scenarios): safe loading, one-line errors.
 
 Every failure is a ValueError whose one-line message starts with the file's path: unreadable or
-not a regular file, not UTF-8 text, not YAML, or nested too deeply to parse quickly. Only
-`yaml.safe_load` is used, so a file cannot construct Python objects or run code.
+not a regular file (checked before it is read), larger than `MAX_BYTES`, not UTF-8 text, not
+YAML, nested too deeply to parse quickly, or using aliases (`*name`: a few lines of nested
+aliases expand to gigabytes). Only PyYAML's safe loader is used, so a file cannot construct
+Python objects or run code.
 """
 
 from __future__ import annotations
@@ -11,6 +13,20 @@ from pathlib import Path
 
 import numpy as np
 import yaml
+
+from coopuq.io import UnsafeFileError, read_bytes
+
+MAX_BYTES = 1 << 20  # the simulator's files are a few kB; a 50 MB file took minutes to parse
+
+
+class _NoAliasLoader(yaml.SafeLoader):
+    """yaml.safe_load's loader refusing aliases, which expand without bound (billion laughs)."""
+
+    def compose_node(self, parent, index):
+        if self.check_event(yaml.AliasEvent):
+            mark = self.peek_event().start_mark
+            raise yaml.composer.ComposerError(None, None, "aliases (*name) are not allowed", mark)
+        return super().compose_node(parent, index)
 
 
 def yaml_problem(err: yaml.YAMLError) -> str:
@@ -37,6 +53,15 @@ def _flow_depth(raw: bytes) -> int:
 OPENING, CLOSING = np.frombuffer(b"[{", np.uint8), np.frombuffer(b"]}", np.uint8)
 
 
+def _safe_data(text: str):
+    """What yaml.safe_load returns, with aliases refused (the safe loader's subclass)."""
+    loader = _NoAliasLoader(text)
+    try:
+        return loader.get_single_data()
+    finally:
+        loader.dispose()
+
+
 def shown_path(path: str | Path) -> str:
     """A path as messages print it: quoted if it holds newlines or other controls, cut if long."""
     text = str(path)
@@ -47,15 +72,16 @@ def shown_path(path: str | Path) -> str:
 def read_yaml(path: str | Path, what: str):
     """The data in a YAML file; `what` names the kind of file in errors ("scene file")."""
     path, shown = Path(path), shown_path(path)
-    try:
-        regular = path.is_file() or not path.exists()  # missing: read_bytes names the error
-        raw = path.read_bytes() if regular else None
+    try:  # a directory, a device or a FIFO is refused before it is read (it could block)
+        raw = read_bytes(path, MAX_BYTES, what=what)
     except OSError as err:
         raise ValueError(f"{shown}: cannot read {what} ({err.strerror or err})") from None
+    except UnsafeFileError as err:
+        regular = "regular file" not in str(err)
+        reason = f"larger than {MAX_BYTES:,} bytes" if regular else "not a regular file"
+        raise ValueError(f"{shown}: not a {what} ({reason})") from None
     except ValueError as err:  # a NUL in the name
         raise ValueError(f"{shown}: cannot read {what} ({err})") from None
-    if raw is None:  # a directory, a device or a FIFO (reading one could block forever)
-        raise ValueError(f"{shown}: not a {what} (not a regular file)")
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as err:
@@ -67,7 +93,7 @@ def read_yaml(path: str | Path, what: str):
             f"{shown}: not a {what}: brackets nested more than {MAX_FLOW_DEPTH} levels deep"
         )
     try:
-        return yaml.safe_load(text)
+        return _safe_data(text)
     except yaml.YAMLError as err:
         raise ValueError(f"{shown}: not valid YAML: {yaml_problem(err)}") from None
     except RecursionError:
