@@ -82,9 +82,9 @@ def test_messages_slightly_out_of_order_stay_one_episode(tmp_path, capsys) -> No
     rc, _, err = run_import(capsys, write(rec, tmp_path / "swap.bag"), out, "--static")
     assert rc == 0 and "warning" not in err, err
     (ep,) = episodes(out)
-    # Sorted back into stamp order: scan 11 (0.95 s) comes before scan 10 (1.0 s), so the
-    # ticks at 1.0 and 1.1 s both take scan 10, the latest at or before them.
-    order = [*range(11), 10, *range(12, 30)]
+    # Sorted back into stamp order: scan 11 (0.95 s) comes before scan 10 (1.0 s), and every
+    # scan fills one tick (issue 19: the ticks at 1.0 and 1.1 s both took scan 10 before).
+    order = [*range(10), 11, 10, *range(12, 30)]
     np.testing.assert_array_equal(ep.scans[:, 0], _expected(rec, order))
 
 
@@ -95,10 +95,22 @@ def test_max_gap_sets_what_counts_as_a_gap(tmp_path, capsys) -> None:
     rc, stdout, err = run_import(capsys, path, tmp_path / "default", "--static")
     assert rc == 0 and "imported 2 episode(s)" in stdout and "+1.6 s before scan 21" in err
     rc, stdout, err = run_import(capsys, path, tmp_path / "lenient", "--static", "--max-gap", "2")
-    assert rc == 0 and "imported 1 episode(s)" in stdout and "warning" not in err
-    (ep,) = episodes(tmp_path / "lenient")
-    assert ep.num_steps == 55  # 5.5 s at 10 Hz: the held scan covers the 1.6 s gap only
+    # not a break in the clock, but no scan is held over the gap's 15 ticks (issue 19): they
+    # stay gaps, between two episodes of the 20 ticks on each side that have scans
+    assert rc == 0 and "imported 2 episode(s)" in stdout and "break" not in err
+    assert "15 of 55 10 Hz ticks have no scan of their own and were left as gaps" in err
+    assert [ep.num_steps for ep in episodes(tmp_path / "lenient")] == [20, 20]
     assert verify(tmp_path / "lenient") == []
+
+
+def test_scans_far_apart_are_not_repeated_over_the_ticks_between_them(tmp_path, capsys):
+    """40 scans 0.9 s apart under --max-gap 1.0: each fills its own tick, nothing is repeated
+    (the attack found 312 repeated samples), so there is no window to import."""
+    stamps = T0 + 9 * PERIOD * np.arange(40)
+    path = write(recording(40, stamps), tmp_path / "sparse.bag")
+    rc, _, err = run_import(capsys, path, tmp_path / "out", "--static", "--max-gap", "1.0")
+    assert rc == 2 and "Traceback" not in err
+    assert "no stretch of 10 ticks" in err and not (tmp_path / "out").exists()
 
 
 def test_a_stretch_too_short_for_a_window_is_left_out(tmp_path, capsys) -> None:

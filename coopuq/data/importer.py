@@ -205,17 +205,20 @@ def recording_episodes(path: Path, opts: ImportOptions = ImportOptions()) -> Rec
     track = _pose_track(path, opts)
     layout = BeamLayout(beam_angles(opts.num_beams), opts.max_range)
     window = opts.past + opts.future
-    episodes, starts, short, uncovered, total = [], [], 0, 0, 0
+    episodes, starts, short, uncovered, unfilled, total = [], [], 0, 0, 0, 0
     for stretch in stretches:
+        # each scan fills at most one tick: the ticks of a gap stay gaps (no scan repeated)
         ticks, local = resample_times(
-            raw.stamps[stretch], rate_hz=opts.rate_hz, max_gap=opts.max_gap
+            raw.stamps[stretch], rate_hz=opts.rate_hz, max_gap=opts.max_gap, mode="once"
         )
-        index = stretch[local]
+        keep = local >= 0
+        index = stretch[np.where(keep, local, 0)]
         total += len(ticks)
-        keep = np.ones(len(ticks), bool)
+        unfilled += int((~keep).sum())
         if track is not None:
-            keep = _covered(ticks, track[0], opts.max_gap)
-            uncovered += int((~keep).sum())
+            covered = _covered(ticks, track[0], opts.max_gap)
+            uncovered += int((keep & ~covered).sum())
+            keep &= covered
         for run in _runs(keep):
             if run.stop - run.start < window:
                 short += 1
@@ -230,6 +233,13 @@ def recording_episodes(path: Path, opts: ImportOptions = ImportOptions()) -> Rec
     if gaps:
         line = _gap_line(path, raw, gaps, len(episodes), opts)
         warnings.warn(line, RecordingWarning, stacklevel=2)
+    if unfilled:
+        warnings.warn(
+            f"{path}: {raw.topic}: {unfilled} of {total} {opts.rate_hz:g} Hz ticks have no scan "
+            "of their own and were left as gaps (no scan fills more than one tick)",
+            RecordingWarning,
+            stacklevel=2,
+        )
     if uncovered:
         warnings.warn(
             f"{path}: {uncovered} of {total} ticks have no {opts.pose_source} pose within "

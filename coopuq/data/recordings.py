@@ -12,6 +12,7 @@ dataset's conventions. Poses come from odometry or from the TF tree (`tf_tree`).
 
 from __future__ import annotations
 
+import os
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -22,10 +23,12 @@ import numpy as np
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
+from coopuq.data import bounded_decompress
 from coopuq.data.laser_scans import RawScans, assemble_scans
 from coopuq.data.recording_errors import RecordingError, RecordingWarning, recording_error
 from coopuq.data.ros1_reader import ROS1_MAGIC, Ros1ChunkReader
 from coopuq.data.tf_tree import chain_poses, edges_from_samples, find_chain
+from coopuq.io import UnsafeFileError, open_regular
 
 __all__ = [
     "RawScans",
@@ -45,6 +48,7 @@ _MCAP_MAGIC = b"\x89MCAP"
 _SQLITE_MAGIC = b"SQLite format 3\x00"
 
 _fail = recording_error
+bounded_decompress.install()  # no chunk of any recording inflates past its cap
 
 
 def _sniff(path: Path) -> str:
@@ -55,9 +59,11 @@ def _sniff(path: Path) -> str:
         if (path / "metadata.yaml").exists():
             return "ros2"
         raise _fail(path, "a directory without metadata.yaml is not a ROS 2 bag")
-    try:
-        with path.open("rb") as f:
+    try:  # a FIFO or a device is refused before it is read (reading one could block)
+        with os.fdopen(open_regular(path, what="the recording"), "rb") as f:
             head = f.read(16)
+    except UnsafeFileError as err:
+        raise _fail(path, str(err).removeprefix(f"{path}: ")) from None
     except OSError as err:
         raise _fail(path, f"cannot read it ({err.strerror or err})") from None
     if head.startswith(ROS1_MAGIC):
@@ -173,16 +179,21 @@ def read_scans(path: str | Path, topic: str | None = None) -> RawScans:
     return assemble_scans(p, topic, msgs)
 
 
-def _yaw(q: Any) -> float:
-    """Heading (rad) of a quaternion message's rotated x axis."""
-    return float(np.arctan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z)))
+def _yaws(quaternions: np.ndarray) -> np.ndarray:
+    """Headings (rad) of the rotated x axis of quaternions (T, 4) x, y, z, w, normalised first
+    (a driver's rounding leaves them slightly off unit); an all-zero one is NaN."""
+    norm = np.linalg.norm(quaternions, axis=1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        x, y, z, w = (quaternions / np.where(norm > 0, norm, np.nan)).T
+    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 def read_odometry(path: str | Path, topic: str) -> tuple[np.ndarray, np.ndarray]:
     """nav_msgs/Odometry poses: (stamps (T,) float64 s, poses (T, 3) x, y, yaw), sorted.
 
-    A pose that is NaN or infinite is a RecordingError naming the topic and how many are:
-    interpolating over it would invent the robot's motion.
+    A pose that is NaN or infinite, or whose orientation is the all-zero quaternion (no
+    rotation at all), is a RecordingError naming the topic and how many are: interpolating
+    over it would invent the robot's motion. Other quaternions are normalised.
     """
     p = Path(path)
     with _open(p) as src:
@@ -192,14 +203,24 @@ def read_odometry(path: str | Path, topic: str) -> tuple[np.ndarray, np.ndarray]
                 _stamp(m, ns),
                 m.pose.pose.position.x,
                 m.pose.pose.position.y,
-                _yaw(m.pose.pose.orientation),
+                *(getattr(m.pose.pose.orientation, axis) for axis in "xyzw"),
             )
             for _, ns, m in src.messages({topic})
         ]
     if not rows:
         raise _fail(p, f"topic {topic!r} has no messages")
     with np.errstate(invalid="ignore", over="ignore"):
-        arr = np.asarray(rows, dtype=np.float64)
+        raw = np.asarray(rows, dtype=np.float64)
+        zero = np.isfinite(raw[:, 3:]).all(axis=1) & ~raw[:, 3:].any(axis=1)
+        arr = np.column_stack([raw[:, :3], _yaws(raw[:, 3:])])
+    if zero.any():
+        first = int(np.flatnonzero(zero)[0])
+        raise _fail(
+            p,
+            f"{topic}: {int(zero.sum())} of {len(rows)} odometry orientations are the all-zero "
+            f"quaternion, which is no rotation (first: message {first + 1}); import with "
+            "--scan-matching or --static instead",
+        )
     bad = ~np.isfinite(arr).all(axis=1)
     if bad.any():
         first = int(np.flatnonzero(bad)[0])

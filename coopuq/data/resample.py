@@ -211,6 +211,10 @@ def resample_times(
     mode "latest": the latest sample at or before each tick (causal; among equal stamps the
     one that comes last in `stamps`). mode "nearest": the nearest sample within half a
     period, -1 where there is none (mask those ticks before indexing with the result).
+    mode "once": every sample fills at most one tick, so none is repeated over the ticks of a
+    gap: in time order, each tick takes the earliest sample not taken yet within
+    `ONCE_WINDOW` periods of it, -1 where there is none (a gap; a sensor's jitter of a few
+    milliseconds fills every tick).
 
     Returns (ticks (K+1,) float64, index (K+1,) int64 into `stamps`); apply `index` to any
     per-sample array (ranges[index]). Empty stamps give two empty arrays.
@@ -220,8 +224,8 @@ def resample_times(
         raise ValueError(f"stamps must be a finite (T,) array, got shape {s.shape}")
     if not (math.isfinite(rate_hz) and rate_hz > 0):
         raise ValueError(f"rate_hz must be finite and > 0, got {rate_hz!r}")
-    if mode not in ("latest", "nearest"):
-        raise ValueError(f"mode must be 'latest' or 'nearest', got {mode!r}")
+    if mode not in ("latest", "nearest", "once"):
+        raise ValueError(f"mode must be 'latest', 'nearest' or 'once', got {mode!r}")
     if not (max_gap > 0):
         raise ValueError(f"max_gap must be > 0, got {max_gap!r}")
     if s.size == 0:
@@ -241,6 +245,8 @@ def resample_times(
     latest = np.searchsorted(ss, ticks + _TICK_SLACK, side="right") - 1
     if mode == "latest":
         return ticks, order[latest]
+    if mode == "once":
+        return ticks, _each_once(ss, ticks, ONCE_WINDOW / rate_hz, order)
     nxt = np.minimum(latest + 1, ss.size - 1)
     # Among equal stamps take the last one, as "latest" does.
     nxt = np.searchsorted(ss, ss[nxt], side="right") - 1
@@ -248,6 +254,23 @@ def resample_times(
     pick = np.where(take_next, nxt, latest)
     ok = np.abs(ss[pick] - ticks) <= 0.5 / rate_hz + _TICK_SLACK
     return ticks, np.where(ok, order[pick], -1)
+
+
+ONCE_WINDOW = 1.0  # periods: a sample this far from a tick may still fill it (jitter)
+
+
+def _each_once(ss: np.ndarray, ticks: np.ndarray, window: float, order: np.ndarray) -> np.ndarray:
+    """For sorted samples `ss` and ticks (K,): the index into the original samples (`order`
+    maps sorted to original) that fills each tick, each sample at most once, -1 for none."""
+    out = np.full(ticks.shape[0], -1, dtype=np.int64)
+    j = 0
+    for k, tick in enumerate(ticks):
+        while j < ss.size and ss[j] < tick - window - _TICK_SLACK:
+            j += 1  # a sample no tick can take any more (a burst)
+        if j < ss.size and ss[j] <= tick + window + _TICK_SLACK:
+            out[k] = order[j]
+            j += 1
+    return out
 
 
 def interpolate_poses(stamps: np.ndarray, poses: np.ndarray, query: np.ndarray) -> np.ndarray:

@@ -7,23 +7,22 @@ chunks alone (the index is redundant: every connection and message is inside a c
 
 from __future__ import annotations
 
-import bz2
 import mmap
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-import lz4.frame
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.msg import normalize_msgtype
 
+from coopuq.data.bounded_decompress import MAX_CHUNK_BYTES, bounded
 from coopuq.data.recording_errors import recording_error
 
 __all__ = ["ROS1_MAGIC", "Ros1ChunkReader", "normalize_topic"]
 
 ROS1_MAGIC = b"#ROSBAG V2.0\n"
 _OP_MSG, _OP_CHUNK, _OP_CONNECTION = 2, 5, 7
-_DECOMPRESS = {"none": bytes, "bz2": bz2.decompress, "lz4": lz4.frame.decompress}
+_COMPRESSIONS = ("none", "bz2", "lz4")
 _MAX_HEADER = 1 << 20  # bytes; a record header claiming more is garbage
 
 
@@ -107,11 +106,13 @@ class Ros1ChunkReader:
     def _decompress(self, chunk: tuple[dict[str, bytes], int, int]) -> bytes:
         fields, start, end = chunk
         kind = fields.get("compression", b"").decode(errors="replace")
-        decompress = _DECOMPRESS.get(kind)
-        if decompress is None:
+        if kind not in _COMPRESSIONS:
             raise recording_error(self.path, f"unknown chunk compression {kind!r}")
+        if "size" in fields and _u32(fields["size"]) > MAX_CHUNK_BYTES:
+            problem = f"the chunk at byte {start} declares more than {MAX_CHUNK_BYTES:,} bytes"
+            raise recording_error(self.path, problem)
         try:
-            data = decompress(self.buf[start:end])
+            data = bounded(kind, self.buf[start:end])
         except Exception as err:
             problem = f"corrupt {kind} chunk at byte {start}: {err}"
             raise recording_error(self.path, problem) from None
