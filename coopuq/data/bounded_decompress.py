@@ -33,9 +33,11 @@ class ChunkTooLarge(ValueError):
     """A chunk that inflates past MAX_CHUNK_BYTES."""
 
 
-def bounded(kind: str, data: bytes, limit: int = MAX_CHUNK_BYTES) -> bytes:
+def bounded(kind: str, data: bytes, limit: int | None = None) -> bytes:
     """`data` decompressed as `kind` (bz2, lz4, zstd; several frames one after the other),
-    refused as soon as the output passes `limit` bytes. Truncated input is a ValueError."""
+    refused as soon as the output passes `limit` bytes (default: MAX_CHUNK_BYTES).
+    Truncated input is a ValueError."""
+    limit = MAX_CHUNK_BYTES if limit is None else limit
     if kind in ("", "none"):
         if len(data) > limit:
             raise ChunkTooLarge(f"an uncompressed chunk of {len(data):,} bytes exceeds {limit:,}")

@@ -15,7 +15,7 @@ from typing import Any
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.msg import normalize_msgtype
 
-from coopuq.data.bounded_decompress import MAX_CHUNK_BYTES, bounded
+from coopuq.data import bounded_decompress
 from coopuq.data.recording_errors import recording_error
 
 __all__ = ["ROS1_MAGIC", "Ros1ChunkReader", "normalize_topic"]
@@ -108,11 +108,12 @@ class Ros1ChunkReader:
         kind = fields.get("compression", b"").decode(errors="replace")
         if kind not in _COMPRESSIONS:
             raise recording_error(self.path, f"unknown chunk compression {kind!r}")
-        if "size" in fields and _u32(fields["size"]) > MAX_CHUNK_BYTES:
-            problem = f"the chunk at byte {start} declares more than {MAX_CHUNK_BYTES:,} bytes"
+        limit = bounded_decompress.MAX_CHUNK_BYTES
+        if "size" in fields and _u32(fields["size"]) > limit:
+            problem = f"the chunk at byte {start} declares more than {limit:,} bytes"
             raise recording_error(self.path, problem)
         try:
-            data = bounded(kind, self.buf[start:end])
+            data = bounded_decompress.bounded(kind, self.buf[start:end])
         except Exception as err:
             problem = f"corrupt {kind} chunk at byte {start}: {err}"
             raise recording_error(self.path, problem) from None
