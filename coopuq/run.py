@@ -110,6 +110,13 @@ def main() -> dict | None:
         if wants_traceback:
             raise
         _refuse(one_line(err))
+    except OSError as err:  # Hydra making its run directory: the jobs' own are caught inside
+        if wants_traceback:
+            raise
+        _refuse(
+            f"hydra.run.dir (or hydra.sweep.dir): cannot create or write {err.filename} "
+            f"({err.strerror or err}); choose a writable directory"
+        )
     except KeyboardInterrupt:
         _interrupted()
     finally:

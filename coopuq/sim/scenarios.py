@@ -35,6 +35,10 @@ from coopuq.sim.yaml_file import read_yaml
 GENERATED = "generated"  # the layout name that asks for a fresh unseen layout per episode
 
 
+class ScenarioError(ValueError):
+    """A scenario asking for what no layout holds (robots too far apart, goals too far)."""
+
+
 @dataclass(frozen=True)
 class EnvConfig:
     """Everything the simulator needs; scenario files override a subset."""
@@ -246,9 +250,11 @@ def _spread_points(
     min_gap: float,
     avoid: np.ndarray,
     min_from_centre: float = 0.0,
+    what: str = "agents",
 ) -> np.ndarray:
     """n free points at least `min_gap` from each other and from `avoid` (A, 2), and at least
-    `min_from_centre` from the arena's centre."""
+    `min_from_centre` from the arena's centre; a ScenarioError naming `what` (the options that
+    ask for them) when the layout has no room for them."""
     points = list(avoid)
     out = []
     centre = np.array([graph.width, graph.height]) / 2
@@ -262,7 +268,10 @@ def _spread_points(
             points.append(p)
             out.append(p)
     if len(out) < n:
-        raise RuntimeError(f"could not place {n} agents {min_gap} m apart in this layout")
+        raise ScenarioError(
+            f"cannot place {n} {what} {min_gap:g} m apart in a {graph.width:g} × "
+            f"{graph.height:g} m layout; ask for fewer or closer ones"
+        )
     return np.array(out).reshape(n, 2)
 
 
@@ -288,7 +297,10 @@ def _robot_goals(
                 goals.append(g)
                 break
         else:
-            raise RuntimeError("could not place robot goals for this layout")
+            raise ScenarioError(
+                f"cannot place a robot goal robot_goal_distance={[lo, hi]} m from its start in "
+                f"a {graph.width:g} × {graph.height:g} m layout; lower robot_goal_distance"
+            )
     return np.array(goals)
 
 
@@ -308,7 +320,14 @@ def sample_scene(cfg: EnvConfig, rng: np.random.Generator, graphs=None) -> Scene
     # crossing routes mirror the start through the centre: a start too near it has no far goal
     from_centre = cfg.robot_goal_distance[0] / 2 if cfg.robot_routes == "crossing" else 0.0
     starts = _spread_points(
-        robot_graph, rng, cfg.num_robots, cfg.robot_spacing, np.zeros((0, 2)), from_centre
+        robot_graph,
+        rng,
+        cfg.num_robots,
+        cfg.robot_spacing,
+        np.zeros((0, 2)),
+        from_centre,
+        what="robots (num_robots, robot_spacing"
+        + (", robot_goal_distance / 2 from the centre)" if from_centre else ")"),
     )
     goals = _robot_goals(robot_graph, rng, starts, cfg)
     headings = rng.uniform(-np.pi, np.pi, cfg.num_robots)
@@ -320,7 +339,8 @@ def sample_scene(cfg: EnvConfig, rng: np.random.Generator, graphs=None) -> Scene
     # the configured bodies are larger than that allows)
     r_max = cfg.pedestrian_radius[1]
     gap = max(1.0, 2 * r_max, r_max + cfg.robot.radius)
-    ped_starts = _spread_points(ped_graph, rng, n_peds, gap, starts)
+    what = "pedestrians (num_pedestrians, pedestrian_radius)"
+    ped_starts = _spread_points(ped_graph, rng, n_peds, gap, starts, what=what)
     peds = tuple(
         PedestrianSpec(start=p, radius=float(r), speed=float(v))
         for p, r, v in zip(ped_starts, radii, speeds, strict=True)
