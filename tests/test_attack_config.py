@@ -11,6 +11,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from coopuq import limits
@@ -24,7 +25,7 @@ from coopuq.models.sogmp import PredictorConfig
 from coopuq.rl.config import PolicyConfig, RLConfig
 from coopuq.sim.reward import RewardConfig
 from coopuq.sim.robots import RobotConfig
-from coopuq.sim.scenarios import EnvConfig
+from coopuq.sim.scenarios import EnvConfig, ScenarioError, load_scenario, sample_scene
 
 HUGE = 10**20
 
@@ -154,3 +155,21 @@ def test_the_bounds_hold_the_paper_preset():
     assert PredictorConfig.paper().res_layers <= limits.LAYERS
     assert RenderConfig(size=640).size == 640
     assert NavigateConfig(episodes=1000, num_envs=10).episodes == 1000
+
+
+@pytest.mark.parametrize(
+    "overrides, needle",
+    [
+        ({"robot_spacing": 100.0}, "cannot place 3 robots (num_robots, robot_spacing"),
+        ({"num_robots": 32, "robot_spacing": 3.0}, "cannot place 32 robots"),
+        (
+            {"robot_goal_distance": (100.0, 200.0), "robot_routes": "random"},
+            "cannot place a robot goal robot_goal_distance=[100.0, 200.0] m from its start",
+        ),
+    ],
+)
+def test_robots_that_cannot_be_placed_are_one_line_naming_the_options(overrides, needle):
+    cfg = load_scenario("train", **overrides)
+    with pytest.raises(ScenarioError) as info:
+        sample_scene(cfg, np.random.default_rng(0))
+    assert needle in str(info.value) and "\n" not in str(info.value)

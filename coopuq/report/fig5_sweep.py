@@ -10,11 +10,12 @@ fusion). Both recorded the same seeded episode, so the rows differ only by the p
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import numpy as np
 
-from coopuq.io import read_json
+from coopuq.io import read_bytes, read_json
 from coopuq.report.fig5 import EpisodeFrames, write_fig5
 
 LEFT = (("cmarl_uncertainty", "none"), ("prediction", "none"), ("navmesh", "none"))
@@ -41,7 +42,9 @@ def recordings(sweep_dir: Path) -> dict[tuple[str, str], Path]:
         if not isinstance(data, dict) or data.get("job") != "navigate":
             continue
         key = (str(data.get("method")), str(data.get("fusion")))
-        seed = int(data.get("seed") or 0)
+        seed = data.get("seed") or 0
+        if not isinstance(seed, int):
+            continue  # reported by table2, which reads the same metrics.json
         if key not in found or seed < found[key][0]:
             found[key] = (seed, path.parent)
     return {k: v for k, (_, v) in found.items()}
@@ -58,8 +61,20 @@ def _arrays(value):
     return value
 
 
+MAX_MAPS_BYTES = 256 << 20  # fig5_maps.npz: a 400-step episode's maps are a few MB
+
+
 def load_frames(directory: Path, title: str) -> EpisodeFrames:
-    data = read_json(directory / "fig5_episode.json", what="fig5_episode.json")
+    """The recorded episode in `directory`; a file that is not one is a one-line ValueError."""
+    path = directory / "fig5_episode.json"
+    try:
+        return _frames(directory, title, read_json(path, what="fig5_episode.json"))
+    except (KeyError, TypeError, IndexError, AttributeError, ValueError, OSError) as err:
+        problem = " ".join(f"{type(err).__name__}: {err}".split())[:120]
+        raise ValueError(f"{path}: not a Fig. 5 episode recording ({problem})") from None
+
+
+def _frames(directory: Path, title: str, data) -> EpisodeFrames:
     states = []
     for st in data["states"]:
         st = dict(st)
@@ -72,7 +87,8 @@ def load_frames(directory: Path, title: str) -> EpisodeFrames:
     forecast = uncertainty = None
     maps = directory / "fig5_maps.npz"
     if maps.is_file():
-        with np.load(maps, allow_pickle=False) as z:
+        raw = read_bytes(maps, MAX_MAPS_BYTES, what="fig5_maps.npz")
+        with np.load(io.BytesIO(raw), allow_pickle=False) as z:
             forecast, uncertainty = z["forecast"], z["uncertainty"]
     extent = float(data.get("grid_extent_m") or 6.4)
     return EpisodeFrames(title, states, forecast, uncertainty, extent)

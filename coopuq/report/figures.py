@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from coopuq.checks import describe
 from coopuq.data.windows import WindowConfig, WindowDataset
 from coopuq.io import atomic_write
 from coopuq.jobs.predict import TRAINED_AS
@@ -20,6 +21,23 @@ from coopuq.report.table1 import collect
 
 def _jobs(sweep_dir: Path) -> dict[str, dict]:
     return {job["fusion"]: job for job in collect(sweep_dir)}
+
+
+def _checked(job: dict) -> dict:
+    """The fields of a predict job's metrics.json that Fig. 4 reads, checked: a value of the
+    wrong type (a number for a path, garbage for the predictor) is a one-line ValueError."""
+    where = job.get("_path", "metrics.json")
+    for name, kind in (("checkpoint", str), ("dataset", str), ("predictor", dict)):
+        if not isinstance(job.get(name), kind):
+            what = "a path" if kind is str else "a mapping of predictor options"
+            raise ValueError(f"{where}: {name} must be {what}, got {describe(job.get(name))}")
+    if job.get("fusion") not in TRAINED_AS:
+        raise ValueError(f"{where}: fusion must be one of {sorted(TRAINED_AS)}")
+    try:
+        PredictorConfig(**job["predictor"])
+    except TypeError as err:
+        raise ValueError(f"{where}: predictor: {err}") from None
+    return job
 
 
 def pick_window(ds: WindowDataset, rng: np.random.Generator, tries: int = 200) -> int:
@@ -45,6 +63,7 @@ def fig4(
     seed: int = 0,
 ) -> Path:
     """Render the panel for one test window (chosen automatically when `window` is None)."""
+    none_job, coop_job = _checked(none_job), _checked(coop_job)
     root = Path(coop_job["dataset"])
     cfg_none = PredictorConfig(**none_job["predictor"])
     cfg_coop = PredictorConfig(**coop_job["predictor"])
@@ -64,6 +83,11 @@ def fig4(
         "test",
         WindowConfig(fusion=fusion, past=past, future=future, neighbor_windows=aggregate != "none"),
     )
+    if window is not None and not 0 <= window < len(shared):
+        raise ValueError(
+            f"--window {window}: the test split of {root} has {len(shared)} windows "
+            f"(0 to {len(shared) - 1})"
+        )
     k = window if window is not None else pick_window(shared, np.random.default_rng(seed))
     torch.manual_seed(seed)
     a = base({key: v[None] for key, v in own[k].items()}, samples=samples)
