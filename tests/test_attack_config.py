@@ -8,15 +8,17 @@ written (cache, run directory).
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from coopuq import limits
+from coopuq import checks, limits
 from coopuq import run as coopuq_run
 from coopuq.data.build import DatasetConfig, DatasetConfigError
+from coopuq.jobs.config import compose
 from coopuq.jobs.episodes import EpisodesConfig, RenderConfig
 from coopuq.jobs.navigate import NavigateConfig
 from coopuq.lit.train import TrainConfig
@@ -173,3 +175,56 @@ def test_robots_that_cannot_be_placed_are_one_line_naming_the_options(overrides,
     with pytest.raises(ScenarioError) as info:
         sample_scene(cfg, np.random.default_rng(0))
     assert needle in str(info.value) and "\n" not in str(info.value)
+
+
+def _options(config, prefix: str = ""):
+    """(dotted name, value) of every leaf option of the frozen config dataclass `config`."""
+    for f in dataclasses.fields(config):
+        value, name = getattr(config, f.name), prefix + f.name
+        if dataclasses.is_dataclass(value):
+            yield from _options(value, name + ".")
+        else:
+            yield name, value
+
+
+def _with(config, dotted: list[str], value):
+    """`config` with the option at `dotted` set to `value` (every level's checks run again)."""
+    head, *rest = dotted
+    inner = value if not rest else _with(getattr(config, head), rest, value)
+    return dataclasses.replace(config, **{head: inner})
+
+
+# an angle's noise wraps; a radius of inf means "everyone hears everyone" (documented)
+UNBOUNDED_ON_PURPOSE = {"heading_noise", "comm_radius"}
+
+
+def _attacks(value) -> list:
+    if isinstance(value, bool) or value is None:
+        return []
+    if isinstance(value, int):
+        return [10**20, -(10**20), 10**400]
+    if isinstance(value, float):
+        return [float("nan"), 1e308, -1e308]
+    if isinstance(value, tuple) and value and all(checks.real_number(v) is not None for v in value):
+        return [tuple(10**20 if isinstance(v, int) else 1e308 for v in value)]
+    return []
+
+
+def test_every_number_a_user_sets_is_bounded_and_finite():
+    """Each integer or float option of the composed config (the smoke scale), set to 10**20,
+    10**400, NaN or ±1e308, is refused in one line naming it: the sweep that found
+    window.size, algo.epochs, train.devices, dataset.collect.noise=nan, cost.safety_radius and
+    scenario.generated_size (which hung) unbounded."""
+    cfg = compose(["scale=smoke", "out_dir=unused"])
+    tried = 0
+    for name, value in _options(cfg):
+        if name.rsplit(".", 1)[-1] in UNBOUNDED_ON_PURPOSE:
+            continue
+        for attack in _attacks(value):
+            tried += 1
+            with pytest.raises((ValueError, DatasetConfigError)) as info:
+                _with(cfg, name.split("."), attack)
+            message = str(info.value)
+            assert name.rsplit(".", 1)[-1] in message, (name, attack, message)
+            assert "\n" not in message and len(message) < 300, (name, message)
+    assert tried > 250

@@ -16,8 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from coopuq import checks, limits
 from coopuq.baselines.navmesh import NavMeshPolicy
-from coopuq.checks import tuples_from_lists
 from coopuq.data.schema import EpisodeData, WorldTrack
 from coopuq.geometry import rotate_vectors
 from coopuq.sim.env import CoopNavEnv
@@ -32,7 +32,20 @@ class CollectConfig:
     explore_speed: tuple[float, float] = (0.2, 1.0)
 
     def __post_init__(self):
-        tuples_from_lists(self)
+        checks.tuples_from_lists(self)
+        checks.number("dataset.collect.noise", self.noise, maximum=limits.SPEED)
+        checks.number("dataset.collect.explore_prob", self.explore_prob, maximum=1.0)
+        _range("dataset.collect.segment", self.segment, limits.DURATION, positive=True)
+        _range("dataset.collect.explore_speed", self.explore_speed, limits.SPEED, positive=True)
+
+
+def _range(name: str, value, most: float, positive: bool) -> None:
+    """[low, high], two finite numbers with 0 (< if `positive`) low <= high <= `most`."""
+    if not (isinstance(value, tuple) and len(value) == 2):
+        raise ValueError(f"{name} must be a range [low, high], got {checks.describe(value)}")
+    low = checks.number(name, value[0], strict=positive, maximum=most)
+    if checks.number(name, value[1], maximum=most) < low:
+        raise ValueError(f"{name} must be a range [low, high] with low <= high, got {list(value)}")
 
 
 class Collector:

@@ -76,7 +76,9 @@ class NavigateConfig:
         checks.integer("navigate.episodes", self.episodes, minimum=1, maximum=limits.EPISODES)
         checks.integer("navigate.seed", self.seed, minimum=0, maximum=limits.SEED)
         checks.integer("navigate.num_envs", self.num_envs, minimum=1, maximum=limits.ENVS)
-        checks.number("navigate.personal_space", self.personal_space, minimum=0.0)
+        checks.number(
+            "navigate.personal_space", self.personal_space, minimum=0.0, maximum=limits.LENGTH
+        )
         if self.delay is not None:
             checks.integer("navigate.delay", self.delay, minimum=0, maximum=limits.EPISODE_STEPS)
         if self.max_steps is not None:

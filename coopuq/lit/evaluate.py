@@ -60,8 +60,8 @@ class EvalConfig:
         checks.integer("eval.batch_size", self.batch_size, minimum=1, maximum=65_536)
         checks.integer("eval.fps_warmup", self.fps_warmup, minimum=0, maximum=10**6)
         checks.integer("eval.delay", self.delay, minimum=0, maximum=limits.FRAMES)
-        for name in ("pose_noise", "heading_noise"):
-            checks.number(f"eval.{name}", getattr(self, name))
+        checks.number("eval.pose_noise", self.pose_noise, maximum=limits.LENGTH)
+        checks.number("eval.heading_noise", self.heading_noise)
         if not isinstance(self.seeds, tuple) or not self.seeds:
             raise ValueError(f"eval.seeds must be a non-empty list of seeds, got {self.seeds!r}")
         for seed in self.seeds:

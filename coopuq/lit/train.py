@@ -80,7 +80,7 @@ class TrainConfig:
         checks.integer("train.num_workers", self.num_workers, 0, limits.PROCESSES)
         if self.max_time_s is not None:
             checks.number("train.max_time_s", self.max_time_s, strict=True)
-        checks.number("train.lr", self.lr, strict=True)
+        checks.number("train.lr", self.lr, strict=True, maximum=limits.LEARNING_RATE)
         checks.choice("train.logger", self.logger, LOGGERS)
         if not isinstance(self.accelerator, str) or not self.accelerator:
             raise ValueError(
@@ -94,8 +94,10 @@ class TrainConfig:
         ):
             raise ValueError(
                 "train.devices must be a positive number of devices, -1 (all), or a "
-                f"Lightning device string such as auto, got {self.devices!r}"
+                f"Lightning device string such as auto, got {checks.describe(self.devices)}"
             )
+        if isinstance(self.devices, int):
+            checks.integer("train.devices", self.devices, -1, limits.DEVICES)
         checks.flag("train.progress", self.progress)
         checks.choice("train.labels", self.labels, TRAINING_LABELS)
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from coopuq import checks
+from coopuq import checks, limits
 
 FUSION_MODES = ("none", "early", "late", "middle")
 
@@ -60,26 +60,26 @@ class WindowConfig:
     def __post_init__(self):
         if self.fusion not in FUSION_MODES:
             raise ValueError(f"fusion must be one of {FUSION_MODES}, got {self.fusion!r}")
-        checks.integer("past", self.past, minimum=1)
-        checks.integer("future", self.future, minimum=1)
-        checks.integer("delay", self.delay, minimum=0)
+        checks.integer("past", self.past, minimum=1, maximum=limits.FRAMES)
+        checks.integer("future", self.future, minimum=1, maximum=limits.FRAMES)
+        checks.integer("delay", self.delay, minimum=0, maximum=limits.FRAMES)
         if self.max_delay is not None:
-            checks.integer("max_delay", self.max_delay, minimum=0)
+            checks.integer("max_delay", self.max_delay, minimum=0, maximum=limits.FRAMES)
             if self.max_delay < self.delay:
                 raise ValueError(f"max_delay {self.max_delay} < delay {self.delay}")
         if self.neighbor_windows is not None:
             checks.flag("neighbor_windows", self.neighbor_windows)
-        checks.number("pose_noise", self.pose_noise)
+        checks.number("pose_noise", self.pose_noise, maximum=limits.LENGTH)
         checks.number("heading_noise", self.heading_noise)
         comm = checks.real_number(self.comm_radius)
         if comm is None or not comm >= 0:  # NaN fails too
             raise ValueError(f"comm_radius must be a number >= 0, got {self.comm_radius!r}")
-        checks.integer("max_neighbors", self.max_neighbors, minimum=0)
-        checks.integer("size", self.size, minimum=2)
+        checks.integer("max_neighbors", self.max_neighbors, minimum=0, maximum=limits.ROBOTS)
+        checks.integer("size", self.size, minimum=2, maximum=limits.GRID)
         if self.size % 2:
             raise ValueError(f"size must be even, got {self.size}")
-        checks.number("resolution", self.resolution, strict=True)
-        checks.integer("cache_episodes", self.cache_episodes, minimum=1)
+        checks.number("resolution", self.resolution, strict=True, maximum=limits.LENGTH)
+        checks.integer("cache_episodes", self.cache_episodes, 1, limits.CACHED_EPISODES)
         _check_label("labels", self.labels)
         extra = self.extra_labels
         if isinstance(extra, str) or not isinstance(extra, (tuple, list)):

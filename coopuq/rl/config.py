@@ -50,15 +50,20 @@ class AlgoConfig:
 
     def __post_init__(self):
         checks.choice("algo.name", self.name, ALGORITHMS)
-        for name in ("lr", "adam_eps", "clip", "huber_delta", "max_grad_norm"):
-            checks.number(f"algo.{name}", getattr(self, name), strict=True)
+        checks.number("algo.lr", self.lr, strict=True, maximum=limits.LEARNING_RATE)
+        for name in ("adam_eps", "clip", "huber_delta", "max_grad_norm"):
+            checks.number(
+                f"algo.{name}", getattr(self, name), strict=True, maximum=limits.COEFFICIENT
+            )
         for name in ("entropy", "value_coef"):
-            checks.number(f"algo.{name}", getattr(self, name))
+            checks.number(f"algo.{name}", getattr(self, name), maximum=limits.COEFFICIENT)
         for name in ("gamma", "gae_lambda"):
             if checks.number(f"algo.{name}", getattr(self, name)) > 1:
                 raise ValueError(f"algo.{name} must be in [0, 1], got {getattr(self, name)!r}")
-        for name in ("epochs", "minibatches", "chunk"):
-            checks.integer(f"algo.{name}", getattr(self, name), minimum=1)
+        checks.integer("algo.epochs", self.epochs, minimum=1, maximum=limits.EPOCHS)
+        # at most one minibatch per buffered step, chunks no longer than a rollout
+        checks.integer("algo.minibatches", self.minibatches, 1, limits.BUFFER_STEPS)
+        checks.integer("algo.chunk", self.chunk, minimum=1, maximum=limits.ROLLOUT)
         for name in ("lr_decay", "value_clip", "value_norm", "advantage_norm"):
             checks.flag(f"algo.{name}", getattr(self, name))
 

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from coopuq import checks
+from coopuq import checks, limits
 from coopuq.grid import GRID_RESOLUTION
 
 WEIGHTINGS = ("paper", "authors")
@@ -49,12 +49,13 @@ class CostConfig:
     def __post_init__(self):
         checks.choice("weighting", self.weighting, WEIGHTINGS)
         for name in ("lambda_occ", "lambda_unc"):
-            checks.number(name, getattr(self, name))
+            checks.number(name, getattr(self, name), maximum=limits.REWARD)
         for name in ("phi_occ", "phi_unc"):
             if checks.number(name, getattr(self, name)) >= 1.0:
                 raise ValueError(f"{name} must be in [0, 1), got {getattr(self, name)!r}")
-        for name in ("safety_radius", "risk_radius", "dt"):
-            checks.number(name, getattr(self, name), strict=True)
+        for name in ("safety_radius", "risk_radius"):
+            checks.number(name, getattr(self, name), strict=True, maximum=limits.LENGTH)
+        checks.number("dt", self.dt, strict=True, maximum=limits.DT)
 
 
 @functools.lru_cache(maxsize=64)

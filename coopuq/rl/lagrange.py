@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import torch
 
-from coopuq import checks
+from coopuq import checks, limits
 
 METHODS = ("adam", "pid")
 
@@ -74,15 +74,15 @@ class LagrangeConfig:
 
     def __post_init__(self):
         checks.choice("method", self.method, METHODS)
-        checks.number("cost_limit", self.cost_limit)
-        checks.number("init", self.init)
-        checks.number("lr", self.lr, strict=True)
-        checks.number("max", self.max, strict=True)
+        checks.number("cost_limit", self.cost_limit, maximum=limits.REWARD)
+        checks.number("init", self.init, maximum=limits.COEFFICIENT)
+        checks.number("lr", self.lr, strict=True, maximum=limits.LEARNING_RATE)
+        checks.number("max", self.max, strict=True, maximum=limits.COEFFICIENT)
         if self.init > self.max:
             raise ValueError(f"init must be <= max ({self.max!r}), got {self.init!r}")
         for name in ("kp", "ki", "kd"):
-            checks.number(name, getattr(self, name))
-        checks.integer("d_delay", self.d_delay, minimum=1)
+            checks.number(name, getattr(self, name), maximum=limits.COEFFICIENT)
+        checks.integer("d_delay", self.d_delay, minimum=1, maximum=limits.HISTORY)
         for name in ("p_ema_alpha", "d_ema_alpha"):
             if checks.number(name, getattr(self, name)) >= 1.0:
                 raise ValueError(f"{name} must be in [0, 1), got {getattr(self, name)!r}")

@@ -99,6 +99,13 @@ _RANGES = (
     "robot_goal_distance",
     "generated_size",
 )
+_RANGE_BOUNDS = {  # the high ends of the ranges (num_pedestrians: below)
+    "pedestrian_radius": limits.LENGTH,
+    "pedestrian_speed": limits.SPEED,
+    "goal_interval": limits.DURATION,
+    "robot_goal_distance": limits.LENGTH,
+    "generated_size": limits.LENGTH,
+}
 _COUNT_BOUNDS = {
     "num_robots": limits.ROBOTS,
     "num_beams": limits.BEAMS,
@@ -137,6 +144,11 @@ def _is_range(value, counts: bool) -> bool:
     return True
 
 
+def _at_most(name: str, value: float, most: float) -> None:
+    if value > most:
+        raise ValueError(f"{name} must be at most {most:g} (coopuq.limits), got {value!r}")
+
+
 def _check_env_config(cfg: EnvConfig) -> None:
     """Types, ranges and finiteness of every field; raises ValueError naming the field."""
     if not isinstance(cfg.scenario, str):
@@ -156,6 +168,11 @@ def _check_env_config(cfg: EnvConfig) -> None:
             raise ValueError(
                 f"{name} must be a range [low, high] with 0 <= low <= high, got {[lo, hi]}"
             )
+    for name, most in _RANGE_BOUNDS.items():
+        if getattr(cfg, name)[1] > most:
+            raise ValueError(
+                f"{name} must be at most {most:g} (coopuq.limits), got {list(getattr(cfg, name))}"
+            )
     if cfg.num_pedestrians[1] > limits.PEDESTRIANS:
         raise ValueError(
             f"num_pedestrians must be at most {limits.PEDESTRIANS} (coopuq.limits), "
@@ -174,6 +191,7 @@ def _check_env_config(cfg: EnvConfig) -> None:
         value = real_number(getattr(cfg, name))
         if value is None or not (np.isfinite(value) and value > 0):
             raise ValueError(f"{name} must be a finite number > 0, got {getattr(cfg, name)!r}")
+        _at_most(name, value, limits.DT if name == "dt" else limits.LENGTH)
     comm = real_number(cfg.comm_radius)  # inf: everyone hears everyone; 0: nobody
     if comm is None or not comm >= 0:
         raise ValueError(f"comm_radius must be a number >= 0, got {cfg.comm_radius!r}")
@@ -183,10 +201,13 @@ def _check_env_config(cfg: EnvConfig) -> None:
     goal_range = cfg.pedestrian_goal_range
     if goal_range is not None and not (real_number(goal_range) or 0) > 0:
         raise ValueError(f"pedestrian_goal_range must be a number > 0 or null, got {goal_range!r}")
+    if goal_range is not None:
+        _at_most("pedestrian_goal_range", real_number(goal_range), limits.LENGTH)
     for name in ("robot_spacing", "robot_goal_jitter"):
         value = real_number(getattr(cfg, name))
         if value is None or not (np.isfinite(value) and value >= 0):
             raise ValueError(f"{name} must be a finite number >= 0, got {getattr(cfg, name)!r}")
+        _at_most(name, value, limits.LENGTH)
     for key, cls in _NESTED.items():
         if not isinstance(getattr(cfg, key), cls):
             raise ValueError(f"{key} must be a {cls.__name__}, got {getattr(cfg, key)!r}")
