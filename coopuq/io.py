@@ -18,6 +18,8 @@
   fstat before a byte is read, and no larger than `limit`; `follow=False` also refuses a
   symbolic link. Each refusal is a one-line `UnsafeFileError` naming the path.
 - `read_json(path)`: `read_text`, parsed; every problem is a ValueError.
+- `named(err, path)`, `os_error_line(err)`: an OSError that names no file (a full disk's
+  "[Errno 28]") made to name the one being written, and one line for a CLI to print.
 - `inside(root, rel)`: whether `root/rel` resolves inside `root` with no symbolic link on the
   way (what a cleanup may delete).
 """
@@ -211,13 +213,32 @@ def atomic_write(path: Path, owner: str = "io", fsync: bool = True) -> Iterator[
         os.replace(tmp, path)
         if fsync:
             _fsync_dir(path.parent)
-    except BaseException:
+    except BaseException as err:
         if tmp.is_dir() and not tmp.is_symlink():
             shutil.rmtree(tmp, ignore_errors=True)
         else:
             with contextlib.suppress(FileNotFoundError):
                 tmp.unlink()
+        if isinstance(err, OSError) and err.filename is None:
+            raise named(err, path) from None
         raise
+
+
+def named(err: OSError, path: Path) -> OSError:
+    """`err` naming `path` when it names no file (a write or fsync that fails on a full disk
+    says only "[Errno 28] No space left on device"); the same subclass (errno maps to it)."""
+    if err.filename is not None or err.errno is None:
+        return err
+    return OSError(err.errno, err.strerror or os.strerror(err.errno), str(path))
+
+
+def os_error_line(err: OSError) -> str:
+    """One line for a failed read or write: `path: reason` (`path -> other: reason` for a
+    rename), without Python's "[Errno N]" prefix; the plain message when no file is named."""
+    if err.filename is not None and err.strerror:
+        target = f" -> {err.filename2}" if err.filename2 is not None else ""
+        return f"{err.filename}{target}: {err.strerror}"
+    return " ".join(str(err).split()) or type(err).__name__
 
 
 def write_bytes_atomic(path: Path, data: bytes, owner: str = "io") -> Path:

@@ -78,6 +78,28 @@ def _refuse(message: str) -> None:
     sys.exit(2)
 
 
+def _last_override(*keys: str) -> str | None:
+    """The value the command line gives the last of `keys` (Hydra's own run-directory options,
+    which a failure while Hydra writes them cannot name)."""
+    values = [a.split("=", 1)[1] for a in sys.argv[1:] if a.split("=", 1)[0] in keys]
+    return values[-1] if values else None
+
+
+def _os_error_line(err: OSError, cfg: DictConfig) -> str:
+    """`path: reason`; an error that names no file (a library writing on a full disk) names
+    the directories this run writes to instead."""
+    from coopuq.io import os_error_line
+
+    if err.filename is not None:
+        return os_error_line(err)
+    reason = err.strerror or " ".join(str(err).split()) or type(err).__name__
+    try:
+        out = cfg.out_dir
+    except Exception:  # noqa: BLE001 - the interpolation needs Hydra's runtime config
+        out = "(hydra.run.dir)"
+    return f"{reason} while writing under cache_dir={cfg.get('cache_dir')} or out_dir={out}"
+
+
 @hydra.main(config_path=str(config_dir()), config_name="config", version_base="1.3")
 def _hydra_main(cfg: DictConfig) -> dict | None:
     from hydra.core.hydra_config import HydraConfig
@@ -85,8 +107,10 @@ def _hydra_main(cfg: DictConfig) -> dict | None:
     try:
         check_group_choices(dict(HydraConfig.get().runtime.choices))
         return run_job(cfg)
-    except (ValueError, OSError) as err:  # FileNotFoundError, PermissionError, ... name paths
+    except ValueError as err:
         _refuse(" ".join(str(err).split()))
+    except OSError as err:  # a full disk, a read-only one, a path inside a file
+        _refuse(_os_error_line(err, cfg))
     except KeyboardInterrupt:
         _interrupted()
 
@@ -113,9 +137,10 @@ def main() -> dict | None:
     except OSError as err:  # Hydra making its run directory: the jobs' own are caught inside
         if wants_traceback:
             raise
+        where = err.filename or _last_override("hydra.run.dir", "hydra.sweep.dir") or "its files"
         _refuse(
-            f"hydra.run.dir (or hydra.sweep.dir): cannot create or write {err.filename} "
-            f"({err.strerror or err}); choose a writable directory"
+            f"hydra.run.dir (or hydra.sweep.dir): cannot create or write {where} "
+            f"({err.strerror or err}); choose a writable directory with free space"
         )
     except KeyboardInterrupt:
         _interrupted()

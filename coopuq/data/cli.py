@@ -136,14 +136,6 @@ def _one_line(err: BaseException) -> str:
     return " ".join(str(err).split()) or type(err).__name__
 
 
-def _os_error(err: OSError) -> str:
-    """`path: reason` when the error names a file (a read-only disk, a full one, ...)."""
-    if err.filename is not None and err.strerror:
-        target = f" -> {err.filename2}" if err.filename2 is not None else ""
-        return f"{err.filename}{target}: {err.strerror}"
-    return _one_line(err)
-
-
 def main(argv: list[str] | None = None) -> int:
     import warnings
 
@@ -155,7 +147,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"coopuq-dataset: error: {_one_line(err)}", file=sys.stderr)
         return 2
     except OSError as err:
-        print(f"coopuq-dataset: error: {_os_error(err)}", file=sys.stderr)
+        from coopuq.io import os_error_line
+
+        print(f"coopuq-dataset: error: {os_error_line(err)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("coopuq-dataset: interrupted; rerun the same command to resume", file=sys.stderr)

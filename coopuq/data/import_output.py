@@ -33,7 +33,12 @@ class DatasetImportError(ValueError):
 
 
 def _oserror(path: Path, err: OSError) -> DatasetImportError:
-    where = f" ({err.filename})" if err.filename and str(err.filename) != str(path) else ""
+    # the file is one of the temporary directory's, renamed away by now: its name is enough
+    where = (
+        f" (writing {Path(err.filename).name})"
+        if err.filename and str(err.filename) != str(path)
+        else ""
+    )
     return DatasetImportError(f"{path}: cannot write the dataset: {err.strerror or err}{where}")
 
 

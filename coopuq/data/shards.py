@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import io
 import json
 import os
 from collections.abc import Iterable, Iterator
@@ -43,7 +44,7 @@ import numpy as np
 
 from coopuq import __version__
 from coopuq.data.schema import SCHEMA_VERSION, BeamLayout, EpisodeData, WorldTrack
-from coopuq.io import atomic_write, file_sha256, open_regular
+from coopuq.io import file_sha256, open_regular, write_bytes_atomic
 
 __all__ = ["ShardError", "ShardReader", "config_hash", "file_sha256", "write_shard"]
 
@@ -127,20 +128,21 @@ def write_shard(
     `owner`'s marker, so only that tool cleans it up after a crash.
     """
     path = Path(path)
-    with atomic_write(path, owner) as tmp:
-        with h5py.File(tmp, "w", libver=("earliest", "v110"), track_order=True) as f:
-            f.attrs["schema_version"] = SCHEMA_VERSION
-            f.attrs["coopuq_version"] = __version__
-            f.attrs["max_range"] = float(layout.max_range)
-            for key, value in attrs.items():
-                f.attrs[key] = (
-                    json.dumps(value, sort_keys=True) if isinstance(value, dict) else value
-                )
-            _dataset(f, "beam_angles", layout.angles.astype(np.float64))
-            eg = f.create_group("episodes", track_order=True)
-            for k, ep in enumerate(episodes):
-                _write_episode(eg.create_group(f"{k:05d}", track_order=True), ep)
-    return path
+    # HDF5 builds the file in memory and Python writes its bytes: HDF5 2.0 crashes the process
+    # (SIGSEGV) closing a file after a failed write, so a full disk must never reach it. The
+    # bytes are those of the same file written in place (the episodes are in memory already).
+    image = io.BytesIO()
+    with h5py.File(image, "w", libver=("earliest", "v110"), track_order=True) as f:
+        f.attrs["schema_version"] = SCHEMA_VERSION
+        f.attrs["coopuq_version"] = __version__
+        f.attrs["max_range"] = float(layout.max_range)
+        for key, value in attrs.items():
+            f.attrs[key] = json.dumps(value, sort_keys=True) if isinstance(value, dict) else value
+        _dataset(f, "beam_angles", layout.angles.astype(np.float64))
+        eg = f.create_group("episodes", track_order=True)
+        for k, ep in enumerate(episodes):
+            _write_episode(eg.create_group(f"{k:05d}", track_order=True), ep)
+    return write_bytes_atomic(path, image.getbuffer(), owner)
 
 
 def _foreign_data(f: h5py.File) -> str | None:
