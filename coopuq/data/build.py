@@ -14,16 +14,18 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
-from coopuq import __version__
+from coopuq import __version__, limits
+from coopuq.checks import describe
 from coopuq.data.collect import CollectConfig, collect_episode
 from coopuq.data.index import INDEX, shard_entry, window_samples
-from coopuq.data.inspect import check_episode
+from coopuq.data.inspect import check_episode, check_shard
 from coopuq.data.manifest import (
     MANIFEST,
     OWNER,
@@ -66,9 +68,13 @@ class DatasetConfigError(BuildError):
         self.key, self.problem = key, problem
 
 
-def _check_integer(key: str, value, minimum: int, why: str = "") -> None:
+def _check_integer(key: str, value, minimum: int, why: str = "", maximum: int | None = None):
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise DatasetConfigError(key, f"must be an integer ≥ {minimum}{why}, got {value!r}")
+        raise DatasetConfigError(key, f"must be an integer ≥ {minimum}{why}, got {describe(value)}")
+    if maximum is not None and value > maximum:
+        raise DatasetConfigError(
+            key, f"must be at most {maximum:,} (coopuq.limits), got {describe(value)}"
+        )
 
 
 @dataclass(frozen=True)
@@ -98,15 +104,15 @@ class DatasetConfig:
                 raise DatasetConfigError(
                     f"episodes.{split}", f"is not a split; splits are {sorted(SPLITS)}"
                 )
-            _check_integer(f"episodes.{split}", n, 0)
+            _check_integer(f"episodes.{split}", n, 0, maximum=limits.EPISODES)
         if sum(self.episodes.values()) == 0:
             raise DatasetConfigError("episodes", f"has no episodes to build: {self.episodes}")
-        _check_integer("past", self.past, 1)
-        _check_integer("future", self.future, 1)
+        _check_integer("past", self.past, 1, maximum=limits.FRAMES)
+        _check_integer("future", self.future, 1, maximum=limits.FRAMES)
         window = f" (one window: {self.past} past + {self.future} future)"
-        _check_integer("steps", self.steps, self.past + self.future, window)
-        _check_integer("episodes_per_shard", self.episodes_per_shard, 1)
-        _check_integer("seed", self.seed, 0)
+        _check_integer("steps", self.steps, self.past + self.future, window, limits.EPISODE_STEPS)
+        _check_integer("episodes_per_shard", self.episodes_per_shard, 1, maximum=1000)
+        _check_integer("seed", self.seed, 0, maximum=limits.SEED)
 
     def to_dict(self) -> dict:
         return json.loads(json.dumps(dataclasses.asdict(self)))
@@ -167,6 +173,20 @@ def build_shard(task: ShardTask, cfg: DatasetConfig, out: Path) -> str:
     return file_sha256(path)
 
 
+def _keeps(record: BuildRecord, path: Path, cfg: DatasetConfig) -> bool:
+    """Whether a rerun keeps the shard at `path`: its bytes match their record and its
+    episodes pass verify's checks (a record re-made to match a damaged shard blesses nothing);
+    a shard that fails them is removed, to be rebuilt, with a warning."""
+    if not record.is_complete(path.name):
+        return False
+    problems = check_shard(path, cfg.past, cfg.future)
+    if not problems:
+        return True
+    warnings.warn(f"{path}: fails verify ({problems[0]}); rebuilding it", stacklevel=2)
+    path.unlink()
+    return False
+
+
 def _check_workers(workers) -> int:
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise BuildError(f"workers must be an integer ≥ 1, got {workers!r}")
@@ -206,7 +226,7 @@ def build_dataset(cfg: DatasetConfig, out: Path, workers: int = 1, progress: boo
         for stale in stale_temporaries(out, OWNER):
             stale.unlink(missing_ok=True)
         tasks = plan(cfg)
-        todo = [t for t in tasks if not record.is_complete(t.name)]
+        todo = [t for t in tasks if not _keeps(record, out / t.name, cfg)]
         if todo:
             (out / INDEX).unlink(missing_ok=True)  # it would claim a dataset that is not whole
         total = sum(len(t.episodes) for t in tasks)

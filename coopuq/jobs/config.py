@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 from omegaconf import DictConfig
 
-from coopuq import checks, typed_config
+from coopuq import checks, limits, typed_config
 from coopuq.data.build_config import BuildConfig
 from coopuq.data.windows import WindowConfig
 from coopuq.jobs.episodes import EpisodesConfig
@@ -76,12 +76,17 @@ class RunConfig(BuildConfig):
 
         super().__post_init__()
         job_named(self.job)
-        checks.integer("threads", self.threads, minimum=1)
+        checks.integer("threads", self.threads, minimum=1, maximum=limits.PROCESSES)
         checks.choice("viewer", self.viewer, VIEWERS)
         if self.viewer != "none" and self.job not in VIEWER_JOBS:
             raise ValueError(
                 f"viewer={self.viewer}: only job={'|'.join(VIEWER_JOBS)} run episodes to watch "
                 f"(here job={self.job})"
+            )
+        if not isinstance(self.cache_dir, str) or not self.cache_dir.strip():
+            raise ValueError(
+                f"cache_dir must name a directory (it holds datasets and checkpoints), "
+                f"got {self.cache_dir!r}"
             )
 
 

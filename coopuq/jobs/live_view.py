@@ -57,9 +57,7 @@ class LiveConfig:
 
 def forecast_topics(num_robots: int) -> dict:
     """{topic: message class} of `live.forecast`'s grids, one pair per robot."""
-    return {
-        f"/robot_{i}/{q}": Grid for i in range(num_robots) for q in ("forecast", "uncertainty")
-    }
+    return {f"/robot_{i}/{q}": Grid for i in range(num_robots) for q in ("forecast", "uncertainty")}
 
 
 class _Forecaster:

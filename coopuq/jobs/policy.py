@@ -25,7 +25,7 @@ import torch
 
 from coopuq import checks
 from coopuq.io import write_json_atomic
-from coopuq.models.checkpoint import load_predictor
+from coopuq.models.checkpoint import check_state, load_predictor, load_weights_only
 from coopuq.models.cooperative import CooperativePredictor
 from coopuq.models.policy import Actor
 from coopuq.pipeline.artifacts import ArtifactStore
@@ -112,10 +112,11 @@ class TrainedPolicy:
     def actor(self, seed: int, weights: str = "policy.pt") -> Actor:
         torch.manual_seed(seed)
         actor = Actor(self.setup.net)
+        path = self.directory / weights
         if weights == "policy.pt":
-            state = load_policy_state(self.directory / weights, self.trained_as)
+            state = load_policy_state(path, self.trained_as, actor.state_dict())
         else:  # the warm start's actor, written by the trainer itself (tensors only)
-            state = torch.load(self.directory / weights, map_location="cpu", weights_only=True)
+            state = check_state(path, load_weights_only(path), actor.state_dict(), "the policy")
         actor.load_state_dict(state)
         return actor.eval()
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from coopuq import checks
+from coopuq import checks, limits
 from coopuq.data.windows import WindowConfig
 from coopuq.io import write_json_atomic
 from coopuq.models.checkpoint import CHECKPOINT, save_predictor
@@ -73,13 +73,14 @@ class TrainConfig:
     labels: str = "per_mode"
 
     def __post_init__(self):
-        for name in ("max_steps", "batch_size", "val_every", "val_windows"):
-            checks.integer(f"train.{name}", getattr(self, name), minimum=1)
-        for name in ("max_delay", "num_workers"):
-            checks.integer(f"train.{name}", getattr(self, name), minimum=0)
+        for name in ("max_steps", "val_every", "val_windows"):
+            checks.integer(f"train.{name}", getattr(self, name), minimum=1, maximum=10**9)
+        checks.integer("train.batch_size", self.batch_size, minimum=1, maximum=65_536)
+        checks.integer("train.max_delay", self.max_delay, minimum=0, maximum=limits.FRAMES)
+        checks.integer("train.num_workers", self.num_workers, 0, limits.PROCESSES)
         if self.max_time_s is not None:
             checks.number("train.max_time_s", self.max_time_s, strict=True)
-        checks.number("train.lr", self.lr, strict=True)
+        checks.number("train.lr", self.lr, strict=True, maximum=limits.LEARNING_RATE)
         checks.choice("train.logger", self.logger, LOGGERS)
         if not isinstance(self.accelerator, str) or not self.accelerator:
             raise ValueError(
@@ -93,8 +94,10 @@ class TrainConfig:
         ):
             raise ValueError(
                 "train.devices must be a positive number of devices, -1 (all), or a "
-                f"Lightning device string such as auto, got {self.devices!r}"
+                f"Lightning device string such as auto, got {checks.describe(self.devices)}"
             )
+        if isinstance(self.devices, int):
+            checks.integer("train.devices", self.devices, -1, limits.DEVICES)
         checks.flag("train.progress", self.progress)
         checks.choice("train.labels", self.labels, TRAINING_LABELS)
 

@@ -16,12 +16,13 @@ from dataclasses import dataclass, field
 
 import torch
 
-from coopuq import checks
+from coopuq import checks, limits
 from coopuq.models.sogmp import DECODERS
 from coopuq.rl.decisions import check_interval
 from coopuq.rl.lagrange import LagrangeConfig
 from coopuq.rl.observations import ObservationConfig
 from coopuq.rl.teacher import TeacherConfig
+from coopuq.sim.scenarios import scenario_path
 
 ALGORITHMS = ("mappo", "mappo_lag")
 OBSERVATIONS = ("perception", "prediction", "uncertainty")
@@ -54,15 +55,20 @@ class AlgoConfig:
 
     def __post_init__(self):
         checks.choice("algo.name", self.name, ALGORITHMS)
-        for name in ("lr", "adam_eps", "clip", "huber_delta", "max_grad_norm"):
-            checks.number(f"algo.{name}", getattr(self, name), strict=True)
+        checks.number("algo.lr", self.lr, strict=True, maximum=limits.LEARNING_RATE)
+        for name in ("adam_eps", "clip", "huber_delta", "max_grad_norm"):
+            checks.number(
+                f"algo.{name}", getattr(self, name), strict=True, maximum=limits.COEFFICIENT
+            )
         for name in ("entropy", "value_coef"):
-            checks.number(f"algo.{name}", getattr(self, name))
+            checks.number(f"algo.{name}", getattr(self, name), maximum=limits.COEFFICIENT)
         for name in ("gamma", "gae_lambda"):
             if checks.number(f"algo.{name}", getattr(self, name)) > 1:
                 raise ValueError(f"algo.{name} must be in [0, 1], got {getattr(self, name)!r}")
-        for name in ("epochs", "minibatches", "chunk"):
-            checks.integer(f"algo.{name}", getattr(self, name), minimum=1)
+        checks.integer("algo.epochs", self.epochs, minimum=1, maximum=limits.EPOCHS)
+        # at most one minibatch per buffered step, chunks no longer than a rollout
+        checks.integer("algo.minibatches", self.minibatches, 1, limits.BUFFER_STEPS)
+        checks.integer("algo.chunk", self.chunk, minimum=1, maximum=limits.ROLLOUT)
         for name in ("lr_decay", "value_clip", "value_norm", "advantage_norm"):
             checks.flag(f"algo.{name}", getattr(self, name))
 
@@ -95,6 +101,9 @@ class PolicyConfig:
     runtime: str = "channels_last"
 
     def __post_init__(self):
+        checks.plain_name("policy.method", self.method)  # part of the cache path
+        checks.integer("policy.samples", self.samples, minimum=1, maximum=limits.SAMPLES)
+        checks.integer("policy.delay", self.delay, minimum=0, maximum=limits.EPISODE_STEPS)
         checks.choice("policy.obs", self.obs, OBSERVATIONS)
         if self.decoder is not None:
             checks.choice("policy.decoder", self.decoder, DECODERS)
@@ -176,25 +185,34 @@ class RLConfig:
     eval_seed: int = field(default=10_000, metadata={"artifact": False})  # not a training seed
 
     def __post_init__(self):
+        for name in ("scenario", "eval_scenario"):  # refused now, not after the training
+            scenario_path(checks.plain_name(f"rl.{name}", getattr(self, name)))
         check_interval("rl.decision_interval", self.decision_interval)
-        checks.integer("rl.num_envs", self.num_envs, minimum=1)
-        checks.integer("rl.workers", self.workers, minimum=0)
-        checks.integer("rl.rollout", self.rollout, minimum=1)
-        checks.integer("rl.total_env_steps", self.total_env_steps, minimum=1)
+        checks.integer("rl.num_envs", self.num_envs, minimum=1, maximum=limits.ENVS)
+        checks.integer("rl.workers", self.workers, minimum=0, maximum=limits.PROCESSES)
+        checks.integer("rl.rollout", self.rollout, minimum=1, maximum=limits.ROLLOUT)
+        if self.num_envs * self.rollout > limits.BUFFER_STEPS:
+            raise ValueError(
+                f"rl.num_envs × rl.rollout must be at most {limits.BUFFER_STEPS:,} steps in the "
+                f"rollout buffer (coopuq.limits), got {self.num_envs} × {self.rollout}"
+            )
+        checks.integer("rl.total_env_steps", self.total_env_steps, minimum=1, maximum=10**12)
         if self.predictor_env_steps is not None:
-            checks.integer("rl.predictor_env_steps", self.predictor_env_steps, minimum=1)
-        checks.integer("rl.checkpoint_every", self.checkpoint_every, minimum=1)
-        checks.integer("rl.seed", self.seed, minimum=0)
+            checks.integer(
+                "rl.predictor_env_steps", self.predictor_env_steps, minimum=1, maximum=10**12
+            )
+        checks.integer("rl.checkpoint_every", self.checkpoint_every, minimum=1, maximum=10**9)
+        checks.integer("rl.seed", self.seed, minimum=0, maximum=limits.SEED)
         if self.max_steps is not None:
-            checks.integer("rl.max_steps", self.max_steps, minimum=1)
+            checks.integer("rl.max_steps", self.max_steps, minimum=1, maximum=limits.EPISODE_STEPS)
         if self.max_time_s is not None:
             checks.number("rl.max_time_s", self.max_time_s, strict=True)
         checks.choice("rl.log", self.log, LOGGERS)
         checks.flag("rl.progress", self.progress)
         checks.flag("rl.plot", self.plot)
         checks.choice("rl.accelerator", self.accelerator, ("cpu", "cuda", "auto"))
-        checks.integer("rl.eval_episodes", self.eval_episodes, minimum=0)
-        checks.integer("rl.eval_seed", self.eval_seed, minimum=0)
+        checks.integer("rl.eval_episodes", self.eval_episodes, minimum=0, maximum=limits.EPISODES)
+        checks.integer("rl.eval_seed", self.eval_seed, minimum=0, maximum=limits.SEED)
 
     @property
     def iterations(self) -> int:

@@ -14,7 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from coopuq.checks import is_count, real_number, tuples_from_lists
+from coopuq import limits
+from coopuq.checks import describe, is_count, real_number, tuples_from_lists
 from coopuq.paths import config_dir
 from coopuq.sim.layouts import (
     AUTHORS_ARENAS,
@@ -32,6 +33,10 @@ from coopuq.sim.scene import PedestrianSpec, Scene, validate_scene
 from coopuq.sim.yaml_file import read_yaml
 
 GENERATED = "generated"  # the layout name that asks for a fresh unseen layout per episode
+
+
+class ScenarioError(ValueError):
+    """A scenario asking for what no layout holds (robots too far apart, goals too far)."""
 
 
 @dataclass(frozen=True)
@@ -94,6 +99,19 @@ _RANGES = (
     "robot_goal_distance",
     "generated_size",
 )
+_RANGE_BOUNDS = {  # the high ends of the ranges (num_pedestrians: below)
+    "pedestrian_radius": limits.LENGTH,
+    "pedestrian_speed": limits.SPEED,
+    "goal_interval": limits.DURATION,
+    "robot_goal_distance": limits.LENGTH,
+    "generated_size": limits.LENGTH,
+}
+_COUNT_BOUNDS = {
+    "num_robots": limits.ROBOTS,
+    "num_beams": limits.BEAMS,
+    "max_steps": limits.TRUNCATION,
+    "max_neighbors": limits.ROBOTS,
+}
 _CHOICES = {
     "pedestrian_goal_rule": ("interval", "arrival"),
     "pedestrian_collision": ("body", "legs"),
@@ -126,6 +144,11 @@ def _is_range(value, counts: bool) -> bool:
     return True
 
 
+def _at_most(name: str, value: float, most: float) -> None:
+    if value > most:
+        raise ValueError(f"{name} must be at most {most:g} (coopuq.limits), got {value!r}")
+
+
 def _check_env_config(cfg: EnvConfig) -> None:
     """Types, ranges and finiteness of every field; raises ValueError naming the field."""
     if not isinstance(cfg.scenario, str):
@@ -145,15 +168,30 @@ def _check_env_config(cfg: EnvConfig) -> None:
             raise ValueError(
                 f"{name} must be a range [low, high] with 0 <= low <= high, got {[lo, hi]}"
             )
-    for name in ("num_robots", "num_beams", "max_steps", "max_neighbors"):
+    for name, most in _RANGE_BOUNDS.items():
+        if getattr(cfg, name)[1] > most:
+            raise ValueError(
+                f"{name} must be at most {most:g} (coopuq.limits), got {list(getattr(cfg, name))}"
+            )
+    if cfg.num_pedestrians[1] > limits.PEDESTRIANS:
+        raise ValueError(
+            f"num_pedestrians must be at most {limits.PEDESTRIANS} (coopuq.limits), "
+            f"got {list(cfg.num_pedestrians)}"
+        )
+    for name, most in _COUNT_BOUNDS.items():
         value = getattr(cfg, name)
         least = 0 if name == "max_neighbors" else 1
         if not (is_count(value) and value >= least):
-            raise ValueError(f"{name} must be an integer >= {least}, got {value!r}")
+            raise ValueError(f"{name} must be an integer >= {least}, got {describe(value)}")
+        if value > most:
+            raise ValueError(
+                f"{name} must be at most {most:,} (coopuq.limits), got {describe(value)}"
+            )
     for name in ("dt", "max_range", "goal_radius"):
         value = real_number(getattr(cfg, name))
         if value is None or not (np.isfinite(value) and value > 0):
             raise ValueError(f"{name} must be a finite number > 0, got {getattr(cfg, name)!r}")
+        _at_most(name, value, limits.DT if name == "dt" else limits.LENGTH)
     comm = real_number(cfg.comm_radius)  # inf: everyone hears everyone; 0: nobody
     if comm is None or not comm >= 0:
         raise ValueError(f"comm_radius must be a number >= 0, got {cfg.comm_radius!r}")
@@ -163,10 +201,13 @@ def _check_env_config(cfg: EnvConfig) -> None:
     goal_range = cfg.pedestrian_goal_range
     if goal_range is not None and not (real_number(goal_range) or 0) > 0:
         raise ValueError(f"pedestrian_goal_range must be a number > 0 or null, got {goal_range!r}")
+    if goal_range is not None:
+        _at_most("pedestrian_goal_range", real_number(goal_range), limits.LENGTH)
     for name in ("robot_spacing", "robot_goal_jitter"):
         value = real_number(getattr(cfg, name))
         if value is None or not (np.isfinite(value) and value >= 0):
             raise ValueError(f"{name} must be a finite number >= 0, got {getattr(cfg, name)!r}")
+        _at_most(name, value, limits.LENGTH)
     for key, cls in _NESTED.items():
         if not isinstance(getattr(cfg, key), cls):
             raise ValueError(f"{key} must be a {cls.__name__}, got {getattr(cfg, key)!r}")
@@ -230,9 +271,11 @@ def _spread_points(
     min_gap: float,
     avoid: np.ndarray,
     min_from_centre: float = 0.0,
+    what: str = "agents",
 ) -> np.ndarray:
     """n free points at least `min_gap` from each other and from `avoid` (A, 2), and at least
-    `min_from_centre` from the arena's centre."""
+    `min_from_centre` from the arena's centre; a ScenarioError naming `what` (the options that
+    ask for them) when the layout has no room for them."""
     points = list(avoid)
     out = []
     centre = np.array([graph.width, graph.height]) / 2
@@ -246,7 +289,10 @@ def _spread_points(
             points.append(p)
             out.append(p)
     if len(out) < n:
-        raise RuntimeError(f"could not place {n} agents {min_gap} m apart in this layout")
+        raise ScenarioError(
+            f"cannot place {n} {what} {min_gap:g} m apart in a {graph.width:g} × "
+            f"{graph.height:g} m layout; ask for fewer or closer ones"
+        )
     return np.array(out).reshape(n, 2)
 
 
@@ -272,7 +318,10 @@ def _robot_goals(
                 goals.append(g)
                 break
         else:
-            raise RuntimeError("could not place robot goals for this layout")
+            raise ScenarioError(
+                f"cannot place a robot goal robot_goal_distance={[lo, hi]} m from its start in "
+                f"a {graph.width:g} × {graph.height:g} m layout; lower robot_goal_distance"
+            )
     return np.array(goals)
 
 
@@ -292,7 +341,14 @@ def sample_scene(cfg: EnvConfig, rng: np.random.Generator, graphs=None) -> Scene
     # crossing routes mirror the start through the centre: a start too near it has no far goal
     from_centre = cfg.robot_goal_distance[0] / 2 if cfg.robot_routes == "crossing" else 0.0
     starts = _spread_points(
-        robot_graph, rng, cfg.num_robots, cfg.robot_spacing, np.zeros((0, 2)), from_centre
+        robot_graph,
+        rng,
+        cfg.num_robots,
+        cfg.robot_spacing,
+        np.zeros((0, 2)),
+        from_centre,
+        what="robots (num_robots, robot_spacing"
+        + (", robot_goal_distance / 2 from the centre)" if from_centre else ")"),
     )
     goals = _robot_goals(robot_graph, rng, starts, cfg)
     headings = rng.uniform(-np.pi, np.pi, cfg.num_robots)
@@ -304,7 +360,8 @@ def sample_scene(cfg: EnvConfig, rng: np.random.Generator, graphs=None) -> Scene
     # the configured bodies are larger than that allows)
     r_max = cfg.pedestrian_radius[1]
     gap = max(1.0, 2 * r_max, r_max + cfg.robot.radius)
-    ped_starts = _spread_points(ped_graph, rng, n_peds, gap, starts)
+    what = "pedestrians (num_pedestrians, pedestrian_radius)"
+    ped_starts = _spread_points(ped_graph, rng, n_peds, gap, starts, what=what)
     peds = tuple(
         PedestrianSpec(start=p, radius=float(r), speed=float(v))
         for p, r, v in zip(ped_starts, radii, speeds, strict=True)
