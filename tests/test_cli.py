@@ -227,8 +227,9 @@ def test_a_short_prediction_job_end_to_end(smoke_cache, capsys):
         assert entry.parent == cache and done["files"]
     assert report_main([str(out), "--no-figure"]) == 0
     table = (out / "table1.md").read_text()
-    assert "| SOGMP++ | No cooperation | 1 |" in table
-    assert "| Persistence | Last own grid held | 1 |" in table
+    cells = [[c.strip() for c in line.split("|")[1:4]] for line in table.splitlines()]
+    assert ["SOGMP++", "No cooperation", "1"] in cells  # the columns are padded to line up
+    assert ["Persistence", "Last own grid held", "1"] in cells
     assert "Scored on true occupancy (oracle labels)" in table
 
 

@@ -261,6 +261,14 @@ def resample_times(
 ONCE_WINDOW = 1.0  # periods: a sample this far from a tick may still fill it (jitter)
 
 
+def once_per_tick(stamps: np.ndarray, ticks: np.ndarray, rate_hz: float) -> np.ndarray:
+    """mode "once" of `resample_times` on given ticks (K,) of a `rate_hz` clock: the index into
+    `stamps` (T,) of the sample that fills each tick, each sample at most once, -1 for none."""
+    order = np.argsort(np.asarray(stamps, np.float64), kind="stable")
+    ss = np.asarray(stamps, np.float64)[order]
+    return _each_once(ss, np.asarray(ticks, np.float64), ONCE_WINDOW / rate_hz, order)
+
+
 def _each_once(ss: np.ndarray, ticks: np.ndarray, window: float, order: np.ndarray) -> np.ndarray:
     """For sorted samples `ss` and ticks (K,): the index into the original samples (`order`
     maps sorted to original) that fills each tick, each sample at most once, -1 for none."""

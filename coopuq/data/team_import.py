@@ -5,9 +5,9 @@ frame `frame` to the frame its scans are stamped in), or one recording per robot
 same common frame, or a given initial pose per robot with odometry, scan matching or a fixed
 sensor after it). Each robot's scans are cut where its clock breaks (`split_at_gaps`, the same
 gap and jump-back rules as a single-robot import) and put on ONE 10 Hz grid
-``t0 + k / rate_hz`` (t0: the earliest scan of any robot): within a stretch a tick takes the
-robot's latest scan at or before it, as `resample_times` does for one robot. Where a robot has
-no scan (before its recording starts, across its gaps, after it ends) or no pose, it is
+``t0 + k / rate_hz`` (t0: the earliest scan of any robot): within a stretch each scan fills
+at most one tick, as `resample_times` (mode "once") does for one robot. Where a robot has no
+scan (before its recording starts, across its gaps, after it ends) or no pose, it is
 inactive, as a simulated robot that has left: its scans read no return and its pose holds the
 nearest known one (finite, never used). Episodes are the runs of consecutive ticks with at least
 one active robot; those without a complete window of any robot are left out.
@@ -38,6 +38,7 @@ from coopuq.data.recordings import (
 from coopuq.data.resample import (
     covered_ticks,
     interpolate_poses,
+    once_per_tick,
     resample_beams,
     split_at_gaps,
     true_runs,
@@ -159,8 +160,9 @@ def _grid_ticks(
 ) -> tuple[np.ndarray, np.ndarray, int]:
     """(grid indices (K,), scan index (K,), gaps) of the robot's scans on t0 + k / rate_hz.
 
-    Stretch by stretch (`split_at_gaps`), each tick within a stretch takes its latest scan at or
-    before it; a tick that two stretches claim (the clock jumped back) keeps the first's."""
+    Stretch by stretch (`split_at_gaps`), each tick within a stretch takes a scan at most once
+    (`resample_times`' mode "once", as a single-robot import); a tick that two stretches claim
+    (the clock jumped back) keeps the first's."""
     stretches, gaps = split_at_gaps(raw.stamps, max_gap=opts.max_gap, max_back=opts.tick)
     picked: dict[int, int] = {}
     for stretch in stretches:
@@ -168,8 +170,9 @@ def _grid_ticks(
         lo = math.ceil((s[0] - t0) * opts.rate_hz - _SLACK)
         hi = math.floor((s[-1] - t0) * opts.rate_hz + _SLACK)
         ks = np.arange(lo, hi + 1, dtype=np.int64)
-        latest = np.searchsorted(s, t0 + ks / opts.rate_hz + _SLACK, side="right") - 1
-        for k, j in zip(ks.tolist(), stretch[latest].tolist(), strict=True):
+        # each scan fills at most one tick: the ticks of a gap stay gaps (no scan repeated)
+        once = once_per_tick(s, t0 + ks / opts.rate_hz, opts.rate_hz)
+        for k, j in zip(ks[once >= 0].tolist(), stretch[once[once >= 0]].tolist(), strict=True):
             picked.setdefault(k, j)
     ticks = np.array(sorted(picked), dtype=np.int64)
     return ticks, np.array([picked[k] for k in ticks.tolist()], np.int64), len(gaps)

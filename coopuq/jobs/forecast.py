@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
-from coopuq import checks
+from coopuq import checks, limits
 from coopuq.data.forecast_mcap import WindowForecast, write_forecast_mcap
 from coopuq.io import write_json_atomic
 from coopuq.jobs import forecast_inputs
@@ -68,7 +68,7 @@ class ForecastConfig:
 
     def __post_init__(self):
         checks.tuples_from_lists(self)
-        checks.integer("forecast.episode", self.episode, minimum=0)
+        checks.integer("forecast.episode", self.episode, minimum=0, maximum=limits.EPISODES)
         checks.flag("forecast.static", self.static)
         for name in ("input", "out", "frame", "odom", "checkpoint", "aggregate"):
             value = getattr(self, name)

@@ -41,7 +41,9 @@ MAX_INTERVAL = 10  # world steps (1 s): beyond that the predictor's 0.5 s horizo
 def check_interval(name: str, k) -> int:
     checks.integer(name, k, minimum=1)
     if k > MAX_INTERVAL:
-        raise ValueError(f"{name} must be at most {MAX_INTERVAL} world steps, got {k}")
+        raise ValueError(
+            f"{name} must be at most {MAX_INTERVAL} world steps, got {checks.describe(k)}"
+        )
     return int(k)
 
 

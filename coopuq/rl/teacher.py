@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from coopuq import checks
+from coopuq import checks, limits
 from coopuq.rl.buffer import RolloutBuffer
 from coopuq.rl.decisions import DecisionStepper
 from coopuq.rl.losses import masked_mean
@@ -60,10 +60,13 @@ class TeacherConfig:
 
     def __post_init__(self):
         checks.choice("rl.teacher.name", self.name, TEACHERS)
-        for name in ("rounds", "rollout", "epochs", "minibatches"):
-            checks.integer(f"rl.teacher.{name}", getattr(self, name), minimum=1)
-        checks.integer("rl.teacher.critic_iterations", self.critic_iterations, minimum=0)
-        checks.number("rl.teacher.lr", self.lr, strict=True)
+        maxima = {"rounds": limits.HISTORY, "rollout": limits.ROLLOUT}
+        maxima |= {"epochs": limits.EPOCHS, "minibatches": limits.BUFFER_STEPS}
+        for name, maximum in maxima.items():
+            checks.integer(f"rl.teacher.{name}", getattr(self, name), minimum=1, maximum=maximum)
+        most = limits.HISTORY
+        checks.integer("rl.teacher.critic_iterations", self.critic_iterations, 0, most)
+        checks.number("rl.teacher.lr", self.lr, strict=True, maximum=limits.LEARNING_RATE)
         if checks.number("rl.teacher.mix", self.mix) > 1:
             raise ValueError(f"rl.teacher.mix must be in [0, 1], got {self.mix}")
         if checks.number("rl.teacher.action_std", self.action_std, strict=True) > 2.0:
