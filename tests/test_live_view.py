@@ -143,6 +143,32 @@ def test_a_client_on_loopback_gets_every_channel_and_the_server_stops(tmp_path, 
 
 @needs_client
 @needs_sdk
+def test_navigate_of_a_trained_policy_streams_its_episode(tmp_path):
+    policy = ["policy=perception", "fusion=none", f"cache_dir={tmp_path / 'cache'}"]
+    run_job(compose(["job=policy", "scale=smoke", "rl.eval_episodes=0", *policy,
+                     f"out_dir={tmp_path / 'train'}"]))  # fmt: skip
+    port = _free_port()
+    cfg = _config(
+        tmp_path,
+        port,
+        *policy,
+        "navigate.scenarios=[test]",
+        "navigate.episodes=1",
+        "navigate.max_steps=12",
+        "navigate.record=false",
+        "live.wait_s=30",
+        job="navigate",
+    )
+    result, channels, got, payloads = _run_watched(cfg)
+    assert result["job"] == "navigate" and result["scenarios"]["test"]["episodes"] == 1
+    assert not result["trained_now"]  # the cached policy, not a new one
+    assert set(got) == {c["topic"] for c in channels.values()}
+    assert "/actions" in got and "/robot_0/scan" in got
+    assert _nothing_listens(port)
+
+
+@needs_client
+@needs_sdk
 def test_navigate_of_a_baseline_streams_its_episodes(tmp_path):
     port = _free_port()
     cfg = _config(

@@ -45,9 +45,7 @@ class LiveConfig:
     def __post_init__(self):
         if not isinstance(self.host, str) or not self.host:
             raise ValueError(f"live.host must be an address, got {self.host!r}")
-        checks.integer("live.port", self.port, minimum=0)
-        if self.port > 65535:
-            raise ValueError(f"live.port must be <= 65535, got {self.port}")
+        checks.integer("live.port", self.port, minimum=0, maximum=65535)
         checks.choice("live.pace", self.pace, PACES)
         checks.number("live.wait_s", self.wait_s)
         if self.wait_s > 3600:
@@ -159,6 +157,41 @@ def start(cfg: RunConfig, env, policy) -> tuple[LivePolicy, LiveView]:
     if live.wait_s > 0 and not view.wait_for_client(live.wait_s):
         print(f"foxglove: no client within {live.wait_s:g} s; streaming anyway")
     return LivePolicy(policy, view, live, env.config.dt, forecaster), view
+
+
+class LiveHook:
+    """A trained policy's evaluation seen live: coopuq.rl.evaluate.policy_episodes calls it
+    with env 0 before each world step (the commands (N, 2) in the robots' frames)."""
+
+    def __init__(self, view: LiveView, cfg: LiveConfig, dt: float, forecaster=None):
+        self.view, self.cfg, self.dt, self.forecaster = view, cfg, dt, forecaster
+        self._next = time.monotonic()
+
+    def __call__(self, env, commands: np.ndarray, new_episode: bool) -> None:
+        if new_episode:
+            self.view.new_episode(env)
+            if self.forecaster is not None:
+                self.forecaster.reset()
+            self._next = time.monotonic()
+        commands = np.array(commands, np.float64)
+        speed = np.linalg.norm(commands, axis=1, keepdims=True)
+        commands *= np.minimum(1.0, env.config.robot.max_speed / np.maximum(speed, 1e-12))
+        ns = time.time_ns()
+        extra = self.forecaster.messages(env, ns) if self.forecaster is not None else []
+        self.view.publish(env, commands, extra, ns)
+        if self.cfg.pace == "realtime":
+            self._next += self.dt
+            time.sleep(max(0.0, self._next - time.monotonic()))
+
+
+def start_hook(cfg: RunConfig, env_cfg) -> tuple[LiveHook, LiveView]:
+    """`start` for a trained policy's batched evaluation: the server, and the hook that shows
+    env 0's world steps (an env of `env_cfg` is made here only to set up the forecasts)."""
+    from coopuq.sim.env import CoopNavEnv
+
+    env = CoopNavEnv(env_cfg)
+    live, view = start(cfg, env, policy=None)
+    return LiveHook(view, cfg.live, env_cfg.dt, live.forecaster), view
 
 
 def watch(cfg: RunConfig, env, policy) -> tuple:

@@ -15,9 +15,9 @@ Wilson intervals (coopuq.metrics.navigation.table2_metrics), written to metrics.
 (the schema: docs/navigate_metrics.md) with every robot's outcome, and the trajectories to
 trajectories_<scenario>.npz; a sweep's report merges the seeds into Table II.
 
-`viewer=foxglove` streams a baseline's episodes to the Foxglove app as they run
-(coopuq.jobs.live_view; one server per scenario). A trained policy acts in coopuq.rl.evaluate's
-batched loop, which has no per-step hook yet, so it is refused with the viewer.
+`viewer=foxglove` streams the episodes to the Foxglove app as they run (coopuq.jobs.live_view;
+one server per scenario): a baseline's one by one, a trained policy's in one env of the
+batched loop (coopuq.rl.evaluate calls the viewer before each world step).
 """
 
 from __future__ import annotations
@@ -288,17 +288,33 @@ def _copy_curves(policy_dir: Path, out: Path) -> None:
         write_bytes_atomic(out / curves.name, curves.read_bytes())
 
 
+def _policy_episodes(cfg: RunConfig, trained, actor, setup, env_cfg, progress) -> list:
+    """A trained policy's episodes, batched over navigate.num_envs; with `viewer=foxglove`
+    one env in this process, each world step streamed live (coopuq.jobs.live_view)."""
+    options = cfg.navigate
+    if cfg.viewer != "foxglove":
+        return policy_episodes(
+            actor, setup, trained.predictor, env_cfg, options.episodes, options.seed,
+            options.num_envs, options.workers, on_episode=progress,
+        )  # fmt: skip
+    from coopuq.jobs.live_view import start_hook
+
+    hook, view = start_hook(cfg, env_cfg)
+    try:
+        return policy_episodes(
+            actor, setup, trained.predictor, env_cfg, options.episodes, options.seed,
+            1, 0, on_episode=progress, on_world_step=hook,
+        )  # fmt: skip
+    finally:
+        view.close()
+
+
 def run(cfg: RunConfig) -> dict:
     """Evaluate `cfg.policy` on every scenario; writes metrics.json into cfg.out_dir."""
     skip = not_a_table_ii_row(cfg)
     if skip is not None:
         print(f"navigate skipped: {skip}")
         return {"job": "navigate", "skipped": skip}
-    if cfg.viewer != "none" and not cfg.policy.is_baseline:
-        raise ValueError(
-            f"viewer={cfg.viewer}: job=navigate streams the baselines only (policy=navmesh|orca; "
-            f"here policy={cfg.policy.method}); job=episodes streams any scenario live"
-        )
     if cfg.viewer == "foxglove":
         from coopuq.data.foxglove_live import require_sdk
 
@@ -327,17 +343,7 @@ def run(cfg: RunConfig) -> dict:
             if trained is None:
                 episodes = baseline_episodes(method, env_cfg, options, progress, cfg)
             else:
-                episodes = policy_episodes(
-                    actor,
-                    setup,
-                    trained.predictor,
-                    env_cfg,
-                    options.episodes,
-                    options.seed,
-                    options.num_envs,
-                    options.workers,
-                    on_episode=progress,
-                )
+                episodes = _policy_episodes(cfg, trained, actor, setup, env_cfg, progress)
         finally:
             progress.close()
         results[name] = _scenario_result(episodes, options, time.perf_counter() - start)

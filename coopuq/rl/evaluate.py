@@ -109,9 +109,14 @@ def policy_episodes(
     num_envs: int = 10,
     workers: int = 0,
     on_episode: Callable[[EpisodeRecord], None] | None = None,
+    on_world_step: Callable[[object, np.ndarray, bool], None] | None = None,
 ) -> list[EpisodeRecord]:
     """The `episodes` evaluation episodes of `env` with `actor` (see module docstring), in
-    episode order; `on_episode` is called as each one ends (a progress bar)."""
+    episode order; `on_episode` is called as each one ends (a progress bar). `on_world_step`
+    (env 0's CoopNavEnv, its robots' commands (N, 2), whether an episode starts) sees every
+    world step of env 0 before it moves: a live viewer; it needs workers=0 and one env."""
+    if on_world_step is not None and (workers != 0 or num_envs != 1):
+        raise ValueError("a live view of a trained policy needs num_envs=1 and workers=0")
     num_envs = max(1, min(num_envs, episodes))
     queues = [
         [evaluation_seed(seed, k) for k in range(e, episodes, num_envs)] for e in range(num_envs)
@@ -140,7 +145,17 @@ def policy_episodes(
                 if on_episode is not None:
                     on_episode(done[trace.index])
 
-    stepper = DecisionStepper(venv, k, observer.push, world_step)
+    shown = {"commands": None, "steps": 0}
+
+    def show(batch: StepBatch, stepped: np.ndarray, running: np.ndarray) -> None:
+        """Keep the trajectories; the world between two world steps of one decision goes to
+        the viewer (the world a decision starts from is shown as it is made)."""
+        world_step(batch, stepped, running)
+        shown["steps"] += 1
+        if shown["steps"] < k and stepped[0] and not batch.env_done[0]:
+            on_world_step(venv._local.envs[0], shown["commands"], False)
+
+    stepper = DecisionStepper(venv, k, observer.push, world_step if on_world_step is None else show)
     try:
         batch = venv.reset()
         observer.push(batch)
@@ -154,7 +169,11 @@ def policy_episodes(
             starts = torch.as_tensor(batch.episode_start.reshape(-1))
             with torch.no_grad():
                 action, _, hidden = actor.act(x, hidden, starts, deterministic=True)
-            batch = stepper.step(action.reshape(num_envs, r_n, -1).numpy(), batch)
+            action = action.reshape(num_envs, r_n, -1).numpy()
+            if on_world_step is not None:
+                shown["commands"], shown["steps"] = action[0, :, :2], 0
+                on_world_step(venv._local.envs[0], shown["commands"], bool(starts[0]))
+            batch = stepper.step(action, batch)
     finally:
         venv.close()
     return [done[k] for k in range(episodes)]
