@@ -48,10 +48,14 @@ class PaperConfig:
     max_steps: int | None = None  # evaluation episode length (None: navigate.max_steps)
     # the decoder of the predictor the policies observe (None: predictor.decoder, Table I's)
     policy_decoder: str | None = None
+    # the learned rows use the repository's shipped policies where one matches (coopuq.jobs.
+    # shipped; trained at the full preset budget, so policy_env_steps does not apply to them)
+    pretrained: bool = True
 
     def __post_init__(self):
         checks.tuples_from_lists(self)
         checks.flag("paper.table1", self.table1)
+        checks.flag("paper.pretrained", self.pretrained)
         known = method_names()
         for field in ("methods", "baselines"):
             for name in getattr(self, field):
@@ -106,6 +110,11 @@ def stages(cfg: RunConfig) -> list[tuple[str, str, RunConfig]]:
             raise ValueError(f"paper.methods: {method} is a baseline; list it in paper.baselines")
         for seed in options.seeds:
             rl = dataclasses.replace(cfg.rl, seed=seed, **budget)
+            shipped = _shipped(cfg, policy, algo, seed) if options.pretrained else None
+            if shipped is not None:
+                policy_, rl_ = shipped
+                add(f"navigate-{method}-seed{seed}", "navigate", policy=policy_, algo=algo, rl=rl_)
+                continue
             add(
                 f"navigate-{method}-seed{seed}",
                 "navigate",
@@ -119,6 +128,23 @@ def stages(cfg: RunConfig) -> list[tuple[str, str, RunConfig]]:
             policy, algo = method_config(name, cfg.policy, cfg.algo)
             add(f"navigate-{name}", "navigate", policy=policy, algo=algo)
     return plan
+
+
+def _shipped(cfg: RunConfig, policy, algo, seed: int):
+    """(policy, rl) of a stage that evaluates the shipped policy of this method, mode and seed
+    (at the preset's own budget), or None, with a line saying why, when none matches."""
+    from coopuq.jobs import shipped
+
+    sub = dataclasses.replace(
+        cfg, policy=dataclasses.replace(policy, shipped=True), algo=algo,
+        rl=dataclasses.replace(cfg.rl, seed=seed),
+    )  # fmt: skip
+    reason = shipped.mismatch(sub)
+    if reason is None:
+        print(f"paper: {shipped.shipped_name(sub)}: the shipped policy (paper.pretrained=true)")
+        return sub.policy, sub.rl
+    print(f"paper: {shipped.shipped_name(sub)}: {reason}; training it at this preset's budget")
+    return None
 
 
 def run(cfg: RunConfig) -> dict:

@@ -121,24 +121,34 @@ class TrainedPolicy:
         return actor.eval()
 
 
-def prepare(cfg: RunConfig) -> TrainedPolicy:
-    """The cached policy of `cfg` (trained, or resumed, first when it is not complete)."""
-    if cfg.policy.is_baseline:
-        raise ValueError(
-            f"policy={cfg.policy.method} is a baseline with nothing to train: "
-            f"evaluate it with job=navigate"
-        )
-    setup = setup_for(cfg)
-    predictor, predictor_key = (None, None)
-    if cfg.policy.uses_predictor:
-        predictor, predictor_key = frozen_predictor(cfg, setup)
-    trained_as = {
+def trained_as_for(setup: PolicySetup, predictor_key: str | None) -> dict:
+    """What a policy is trained as (its checkpoint records it; a load must match it)."""
+    return {
         "net": dataclasses.asdict(setup.net),
         "observation": artifact_config(setup.observation),
         "fusion": setup.fusion,
         "aggregate": setup.aggregate,
         "predictor": predictor_key,
     }
+
+
+def prepare(cfg: RunConfig) -> TrainedPolicy:
+    """The cached policy of `cfg` (trained, or resumed, first when it is not complete); with
+    `policy.shipped=true` the repository's shipped one (coopuq.jobs.shipped)."""
+    if cfg.policy.is_baseline:
+        raise ValueError(
+            f"policy={cfg.policy.method} is a baseline with nothing to train: "
+            f"evaluate it with job=navigate"
+        )
+    setup = setup_for(cfg)
+    if cfg.policy.shipped:
+        from coopuq.jobs.shipped import load
+
+        return load(cfg)
+    predictor, predictor_key = (None, None)
+    if cfg.policy.uses_predictor:
+        predictor, predictor_key = frozen_predictor(cfg, setup)
+    trained_as = trained_as_for(setup, predictor_key)
     summary: dict = {}
 
     def build(directory: Path) -> None:

@@ -127,14 +127,10 @@ def evaluation_data(cfg: RunConfig, ds_dir: Path) -> tuple[Path, tuple[str, ...]
     return root, extra
 
 
-def prepare(cfg: RunConfig) -> tuple[Path, Path, str]:
-    """Build or fetch the dataset and the trained checkpoint: (dataset dir, ckpt, ds key)."""
-    store = ArtifactStore(cfg.cache_dir)
-    dataset = dataset_recipe(cfg.dataset, cfg.workers)
-    ds_dir = store.make(dataset)
+def _predictor_recipe(cfg: RunConfig, dataset_key: str, ds_dir: Path):
     trained_as = TRAINED_AS[cfg.fusion.mode]
-    predictor = predictor_recipe(
-        dataset.key,
+    return predictor_recipe(
+        dataset_key,
         ds_dir,
         cfg.predictor,
         trained_as,
@@ -142,6 +138,20 @@ def prepare(cfg: RunConfig) -> tuple[Path, Path, str]:
         cfg.train,
         cfg.seed,
     )
+
+
+def predictor_key(cfg: RunConfig) -> str:
+    """The cache key of `cfg`'s predictor, computed without building anything."""
+    dataset = dataset_recipe(cfg.dataset, cfg.workers)
+    return _predictor_recipe(cfg, dataset.key, Path(cfg.cache_dir) / dataset.key).key
+
+
+def prepare(cfg: RunConfig) -> tuple[Path, Path, str]:
+    """Build or fetch the dataset and the trained checkpoint: (dataset dir, ckpt, ds key)."""
+    store = ArtifactStore(cfg.cache_dir)
+    dataset = dataset_recipe(cfg.dataset, cfg.workers)
+    ds_dir = store.make(dataset)
+    predictor = _predictor_recipe(cfg, dataset.key, ds_dir)
     return ds_dir, store.make(predictor) / CHECKPOINT, dataset.key
 
 

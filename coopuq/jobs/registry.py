@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from coopuq.jobs import episodes, forecast, navigate, paper, policy, predict
+from coopuq.jobs import episodes, forecast, navigate, paper, policy, predict, shipped
 from coopuq.rl.config import PolicyConfig
 from coopuq.typed_config import did_you_mean
 
@@ -44,6 +44,13 @@ JOBS: dict[str, Job] = {
             summary="Table I for one fusion mode: dataset -> predictor -> evaluation",
         ),
         Job(
+            "forecast",
+            node="forecast",
+            schema=forecast.ForecastConfig,
+            run=forecast.run,
+            summary="the predictor's forecasts of a recording or dataset episode, as MCAP",
+        ),
+        Job(
             "episodes",
             node="episodes",
             schema=episodes.EpisodesConfig,
@@ -58,18 +65,18 @@ JOBS: dict[str, Job] = {
             summary="train a Table II policy (MAPPO or MAPPO-Lagrangian), predictor in the loop",
         ),
         Job(
+            "ship",
+            node="policy",
+            schema=PolicyConfig,
+            run=shipped.run,
+            summary="train (or reuse) a Table II policy and ship it under coopuq/shipped/",
+        ),
+        Job(
             "navigate",
             node="navigate",
             schema=navigate.NavigateConfig,
             run=navigate.run,
             summary="evaluate a Table II method (or NavMesh, ORCA) in and out of distribution",
-        ),
-        Job(
-            "forecast",
-            node="forecast",
-            schema=forecast.ForecastConfig,
-            run=forecast.run,
-            summary="the predictor's forecasts of a recording or dataset episode, as MCAP",
         ),
     )
 }

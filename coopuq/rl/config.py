@@ -99,6 +99,9 @@ class PolicyConfig:
     # how the predictor's backbone runs in the loop (coopuq.rl.runtime): channels_last, eager
     # or compile (inductor: about 1.6x on the demo predictor here, after a ~1 min compile)
     runtime: str = "channels_last"
+    # use the repository's shipped policy of this method, fusion, scale and seed instead of
+    # training one (coopuq.jobs.shipped; refused with the differences if its config differs)
+    shipped: bool = False
 
     def __post_init__(self):
         checks.plain_name("policy.method", self.method)  # part of the cache path
@@ -108,6 +111,7 @@ class PolicyConfig:
         if self.decoder is not None:
             checks.choice("policy.decoder", self.decoder, DECODERS)
         checks.flag("policy.uncertainty_fusion", self.uncertainty_fusion)
+        checks.flag("policy.shipped", self.shipped)
         if self.uncertainty_fusion and self.obs != "uncertainty":
             raise ValueError(
                 f"policy.uncertainty_fusion needs policy.obs=uncertainty, got {self.obs!r}"

@@ -49,12 +49,15 @@ template: |-
                live.pace=realtime|fast, live.wait_s, live.forecast)
     policy     train one Table II method's policy with the predictor in the loop (cached,
                resumable after a kill): progress.csv, learning_curves.png, metrics.json;
-               options under policy.*, algo.*, net.*, cost.* (eq. 12) and rl.*
+               options under policy.*, algo.*, net.*, cost.* (eq. 12) and rl.*;
+               policy.shipped=true uses the repository's shipped policy instead
+    ship       train (or reuse) one Table II policy as job=policy does and ship it under
+               coopuq/shipped/ with its command, commit, wall time and training record
     navigate   evaluate one Table II method (training it first if it is not cached), NavMesh
                or ORCA on the test world and the three OOD worlds, the same episodes for
                every method: SR, CR, TR, NT, PL, AA, ITR, SD with intervals -> metrics.json;
                options under navigate.* (scenarios, episodes, seed, delay, personal_space);
-               viewer=foxglove streams a baseline's (navmesh, orca) episodes live
+               viewer=foxglove streams the episodes live (a trained policy's in one env)
 
   Main config groups (GROUP=OPTION):
     scale      a preset of sizes for every group: smoke (seconds), demo (default, minutes), cpu, paper
