@@ -44,13 +44,6 @@ JOBS: dict[str, Job] = {
             summary="Table I for one fusion mode: dataset -> predictor -> evaluation",
         ),
         Job(
-            "forecast",
-            node="forecast",
-            schema=forecast.ForecastConfig,
-            run=forecast.run,
-            summary="the predictor's forecasts of a recording or dataset episode, as MCAP",
-        ),
-        Job(
             "episodes",
             node="episodes",
             schema=episodes.EpisodesConfig,
@@ -77,6 +70,13 @@ JOBS: dict[str, Job] = {
             schema=navigate.NavigateConfig,
             run=navigate.run,
             summary="evaluate a Table II method (or NavMesh, ORCA) in and out of distribution",
+        ),
+        Job(
+            "forecast",
+            node="forecast",
+            schema=forecast.ForecastConfig,
+            run=forecast.run,
+            summary="the predictor's forecasts of a recording or dataset episode, as MCAP",
         ),
     )
 }

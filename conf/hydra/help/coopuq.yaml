@@ -37,9 +37,6 @@ template: |-
                options under paper.* (methods, baselines, seeds, policy_env_steps, episodes)
     predict    Table I for one fusion mode: dataset (cached) -> predictor training
                (cached) -> evaluation -> metrics.json; a sweep over fusion writes table1.{md,csv,tex}
-    forecast   the predictor of `fusion` (cached, trained if missing) over one episode of a
-               recording or dataset (forecast.input=PATH): forecasts, uncertainty, observed
-               future and SSIM/IoU as MCAP for Foxglove (forecast.out=FILE.mcap)
     episodes   simulate `scenario` episodes with `episodes.policy`, render the first, print
                every robot's events and the navigation statistics (SR, CR, TR, NT, PL, AA);
                its options: episodes.count, episodes.policy (navmesh, or orca: reciprocal
@@ -58,6 +55,9 @@ template: |-
                every method: SR, CR, TR, NT, PL, AA, ITR, SD with intervals -> metrics.json;
                options under navigate.* (scenarios, episodes, seed, delay, personal_space);
                viewer=foxglove streams the episodes live (a trained policy's in one env)
+    forecast   the predictor of `fusion` (cached, trained if missing) over one episode of a
+               recording or dataset (forecast.input=PATH): forecasts, uncertainty, observed
+               future and SSIM/IoU as MCAP for Foxglove (forecast.out=FILE.mcap)
 
   Main config groups (GROUP=OPTION):
     scale      a preset of sizes for every group: smoke (seconds), demo (default, minutes), cpu, paper
