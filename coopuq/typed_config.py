@@ -113,13 +113,19 @@ def compose(config_name: str, overrides: list[str]):
     stored already). Anything that does not compose or validate is a one-line ValueError."""
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
     from hydra.errors import HydraException
 
     from coopuq.paths import config_dir
 
     try:
-        with initialize_config_dir(config_dir=str(config_dir()), version_base="1.3"):
+        if (
+            GlobalHydra.instance().is_initialized()
+        ):  # inside a running app (job=ship): its search path
             cfg = hydra_compose(config_name=config_name, overrides=list(overrides))
+        else:
+            with initialize_config_dir(config_dir=str(config_dir()), version_base="1.3"):
+                cfg = hydra_compose(config_name=config_name, overrides=list(overrides))
     except (HydraException, OmegaConfBaseException) as err:
         raise ValueError(one_line(err)) from err
     return to_typed(cfg)

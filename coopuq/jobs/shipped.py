@@ -8,7 +8,8 @@ Table II's learned rows in its hour; as CrowdNav++ ships `trained_models/`, coop
 policies `job=ship` writes under `coopuq/shipped/<scale>-<method>-<fusion>-seed<seed>/`:
 
     manifest.json       the command that trains it, its policy cache key and that key's config,
-                        what it was trained as, commit, wall time, machine, files' sha256
+                        what it was trained as, the commit that shipped it, the training's wall
+                        time (progress.csv's last wall_s), the machine, the files' sha256
     policy.pt/.json     the actor's weights (weights-only) and what it was trained as
     predictor/          the frozen predictor in its loop (model.pt/.json), when it has one
     progress.csv, learning_curves.png, warm_start.csv   its training record
@@ -247,11 +248,8 @@ def ship(cfg: RunConfig, root: Path = SHIPPED) -> Path:
             "commit": _commit(),
             "wall_s": _wall_s(trained.directory),
             "shipped_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-            "machine": {
-                "cpu": platform.processor() or platform.machine(),
-                "cores": os.cpu_count(),
-                "threads": cfg.threads,
-            },
+            # the machine that shipped it (the training's own speed is progress.csv's)
+            "machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count()},
             "files": files,
         }
         write_json_atomic(tmp / MANIFEST, manifest, owner="ship")
