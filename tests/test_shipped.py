@@ -102,3 +102,20 @@ def test_every_shipped_policy_loads_and_is_what_its_command_trains(name):
 
 def test_the_repository_ships_the_demo_policies_of_issue_18():
     assert {"demo-perception-none-seed0", "demo-coopuq-early-seed0"} <= set(shipped.available())
+
+
+@pytest.mark.parametrize("pretrained", [True, False])
+def test_make_demo_evaluates_a_shipped_policy_at_its_own_budget(pretrained, capsys):
+    from coopuq.jobs.paper import stages
+
+    cfg = compose(
+        ["fusion=none", "paper.methods=[perception]", "paper.table1=false",
+         f"paper.pretrained={str(pretrained).lower()}", "out_dir=unused"]
+    )  # fmt: skip
+    ((name, job, sub), _navmesh) = stages(cfg)
+    assert (name, job) == ("navigate-perception-seed0", "navigate")
+    assert sub.policy.shipped is pretrained
+    budget = cfg.rl.total_env_steps if pretrained else cfg.paper.policy_env_steps
+    assert sub.rl.total_env_steps == budget
+    said = capsys.readouterr().out
+    assert ("the shipped policy" in said) is pretrained
