@@ -236,3 +236,33 @@ def test_learning_curves_of_learned_policies_are_copied_beside_table2(tmp_path):
     paths = write_table2(root, skipped=lambda line: None)
     assert [p.name for p in paths[3:]] == ["learning_curves_coopuq_early_seed0.png"]
     assert (root / "learning_curves_coopuq_early_seed0.png").read_bytes() == png
+
+
+def _learned_tops(tmp_path, *extras: dict) -> str:
+    root = tmp_path / "sweep"
+    for k, extra in enumerate(extras):
+        write(root, f"{k}", job(*extra.pop("row"), 0, {"test": scenario({})}, **extra))
+    write(root, "nav", job("navmesh", "none", 0, {"test": scenario({})}))
+    write_table2(root, skipped=lambda line: None)
+    return (root / "table2.md").read_text().split("\n|")[0]
+
+
+def test_the_header_says_which_learned_rows_started_from_a_teacher_and_were_shipped(tmp_path):
+    top = _learned_tops(
+        tmp_path / "a",
+        {"row": ("coopuq", "early"), "warm_start": "orca", "shipped": "demo-coopuq-early-seed0"},
+        {"row": ("perception", "none"), "warm_start": "orca"},
+    )
+    assert "- Warm start: every learned row imitated the privileged ORCA robot (DAgger" in top
+    assert "coopuq/shipped/" in top and "demo-coopuq-early-seed0" in top
+    mixed = _learned_tops(
+        tmp_path / "b",
+        {"row": ("coopuq", "early"), "warm_start": "orca"},
+        {"row": ("perception", "none"), "warm_start": "none"},
+    )
+    assert "- Warm start (rl.teacher.name) per row: " in mixed
+    assert "orca" in mixed and "none" in mixed and "Shipped" not in mixed
+    scratch = _learned_tops(tmp_path / "c", {"row": ("coopuq", "early"), "warm_start": "none"})
+    assert "- Warm start: none (every learned row learned by RL from scratch" in scratch
+    older = _learned_tops(tmp_path / "d", {"row": ("coopuq", "early")})  # files before the field
+    assert "Warm start" not in older

@@ -366,6 +366,10 @@ def run(cfg: RunConfig) -> dict:
         "max_steps": options.max_steps,
         "policy": None if trained is None else str(trained.directory / "policy.pt"),
         "policy_env_steps": None if trained is None else _trained_steps(trained.directory),
+        # how the policy was trained: its warm start's teacher (none: RL from scratch), and
+        # the shipped policy's name when it came with the repository (policy.shipped)
+        "warm_start": None if trained is None else trained.setup.rl.teacher.name,
+        "shipped": trained.directory.name if trained is not None and cfg.policy.shipped else None,
         "trained_now": bool(trained and trained.trained_now),
         "scenarios": results,
         "elapsed_s": time.perf_counter() - t0,

@@ -99,8 +99,9 @@ def parse_job(data: dict, path: Path) -> dict:
         raise ValueError(f"scenarios must be an object, got {describe(scenarios)}")
     eval_seed, space = data.get("eval_seed"), data.get("personal_space")
     scale, steps, budget = data.get("scale"), data.get("max_steps"), data.get("policy_env_steps")
-    if scale is not None and not isinstance(scale, str):
-        raise ValueError(f"scale must be a name or null, got {describe(scale)}")
+    for key in ("scale", "warm_start", "shipped"):
+        if data.get(key) is not None and not isinstance(data.get(key), str):
+            raise ValueError(f"{key} must be a name or null, got {describe(data.get(key))}")
     return {
         "path": str(path),
         "method": data["method"],
@@ -112,6 +113,8 @@ def parse_job(data: dict, path: Path) -> dict:
         "scale": scale,  # the fields of the table's header (null in older files)
         "max_steps": None if steps is None else integer("max_steps", steps, 1),
         "policy_env_steps": None if budget is None else integer("policy_env_steps", budget, 0),
+        "warm_start": data.get("warm_start"),  # null: a baseline, or a file older than these
+        "shipped": data.get("shipped"),
         "scenarios": {
             str(name): _scenario(f"scenarios.{name}", block) for name, block in scenarios.items()
         },
@@ -214,7 +217,8 @@ def rows(jobs: list[dict]) -> list[dict]:
     after it), with every scenario any of its seeds ran.
 
     Each row: method, fusion, name, cooperation (as printed), privileged, seeds (sorted), files,
-    personal_space, scales, max_steps, policy_env_steps (the distinct values), scenarios
+    personal_space, scales, max_steps, policy_env_steps, warm_start, shipped (the distinct
+    values), scenarios
     {scenario: {seeds, episodes, eval_seeds (per seed, in seed order), spread ("seeds" or
     "robots": what ± is across), metrics {metric: `merge`}}}, paper (Table II's {metric:
     (mean, std)}; empty for a row it lacks).
@@ -238,6 +242,8 @@ def rows(jobs: list[dict]) -> list[dict]:
                 "scales": sorted({j["scale"] for j in seeded} - {None}),
                 "max_steps": sorted({j["max_steps"] for j in seeded} - {None}),
                 "policy_env_steps": sorted({j["policy_env_steps"] for j in seeded} - {None}),
+                "warm_start": sorted({j["warm_start"] for j in seeded} - {None}),
+                "shipped": sorted({j["shipped"] for j in seeded} - {None}),
                 "scenarios": {
                     s: _merged_scenario([j for j in seeded if s in j["scenarios"]], s)
                     for s in sorted(present, key=_scenario_order)

@@ -147,8 +147,42 @@ def header(table: list[dict]) -> list[str]:
         "",
         f"- Budget: {trained}; each evaluated on {md.listed(episodes, md.count)} episodes of "
         f"{length} per training seed (the paper: {PAPER_EPISODES}).",
+        *_training_lines(learned),
         "",
     ]
+
+
+TEACHERS = {"orca": "the privileged ORCA robot", "navmesh": "the NavMesh robot"}
+
+
+def _training_lines(learned: list[dict]) -> list[str]:
+    """Which learned rows started from a teacher (DAgger before RL) and which are shipped."""
+    out = []
+    known = [r for r in learned if r["warm_start"]]
+    taught = {t for r in known for t in r["warm_start"]} - {"none"}
+    if known:
+        if len(known) == len(learned) and len({tuple(r["warm_start"]) for r in known}) == 1:
+            (teacher,) = known[0]["warm_start"]
+            which = "every learned row"
+        else:
+            teacher = None
+            which = "; ".join(f"{r['name']} {'/'.join(r['warm_start'])}" for r in known)
+        if not taught:
+            out.append(f"- Warm start: none ({which} learned by RL from scratch, as the paper).")
+        elif teacher is not None:
+            out.append(
+                f"- Warm start: {which} imitated {TEACHERS.get(teacher, teacher)} (DAgger, "
+                f"rl.teacher.name={teacher}) before RL; the paper trains by RL from scratch."
+            )
+        else:
+            out.append(f"- Warm start (rl.teacher.name) per row: {which}.")
+    shipped = [n for r in learned for n in r["shipped"]]
+    if shipped:
+        out.append(
+            f"- Shipped policies (coopuq/shipped/, trained by the command in each manifest): "
+            f"{', '.join(shipped)}."
+        )
+    return out
 
 
 def markdown(table: list[dict]) -> str:
