@@ -28,6 +28,8 @@ rl:
 algo: {epochs: 2, minibatches: 2}
 policy: {decoder: direct}
 navigate: {episodes: 100, num_envs: 10}  # per scenario and training seed
-# make demo: the policies half is a check of the pipeline in about half an hour, not a result
-# (the cpu and paper presets train and evaluate at their sizes)
-paper: {policy_env_steps: 2400, episodes: 5, max_steps: 200, policy_decoder: direct}
+# make demo: the learned rows are the shipped policies (coopuq/shipped/, trained at this
+# preset's full budget) evaluated on 20 full-length episodes per world; a row without one
+# trains for 2,400 decisions only (paper.pretrained=false: every row), a check of the
+# pipeline, not a result (the cpu and paper presets train and evaluate at their sizes)
+paper: {policy_env_steps: 2400, episodes: 20, max_steps: null, policy_decoder: direct}
