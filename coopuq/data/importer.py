@@ -273,15 +273,16 @@ def import_recording(path: Path, out: Path, opts: ImportOptions = ImportOptions(
         raise FileNotFoundError(f"{path}: no such recording")
     out = check_output(out)
     rec = recording_episodes(path, opts)
+    options = {**dataclasses.asdict(opts), "pose_source": opts.pose_source}
+    return write_recording(out, rec, opts, {"recording": path.name, "options": options})
+
+
+def write_recording(out: Path, rec, opts: ImportOptions, described: dict) -> dict:
+    """Check the episodes of `rec` (a recording's or a team's) and write them into `out` as
+    one shard of a real dataset, `described` (its source, options) in build.json."""
     name = f"{opts.split}-00000.h5"
     check_episodes(name, rec.episodes, rec.layout)
-    cfg = {
-        "source": "real",
-        "recording": path.name,
-        "options": {**dataclasses.asdict(opts), "pose_source": opts.pose_source},
-        "past": opts.past,
-        "future": opts.future,
-    }
+    cfg = {"source": "real", **described, "past": opts.past, "future": opts.future}
     attrs = {
         "split": opts.split,
         "shard": 0,

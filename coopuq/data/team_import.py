@@ -23,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from coopuq.data.import_output import check_output, write_dataset
-from coopuq.data.importer import ImportOptions, check_episodes
+from coopuq.data.import_output import check_output
+from coopuq.data.importer import ImportOptions, write_recording
 from coopuq.data.laser_scans import RawScans
 from coopuq.data.recordings import (
     LASER_SCANS,
@@ -379,10 +379,7 @@ def import_team(
     out = check_output(Path(out))
     sources = robot_sources(recordings, topics, team)
     rec = team_episodes(sources, opts, team)
-    name = f"{opts.split}-00000.h5"
-    check_episodes(name, rec.episodes, rec.layout)
-    cfg = {
-        "source": "real",
+    described = {
         "recording": ", ".join(sorted({Path(s.recording).name for s in sources})),
         "robots": [
             {"recording": Path(s.recording).name, "topic": s.topic, "initial_pose": s.initial_pose}
@@ -390,19 +387,8 @@ def import_team(
         ],
         "options": {**dataclasses.asdict(opts), "pose_source": _pose_source(opts, team)},
         "team": dataclasses.asdict(team),
-        "past": opts.past,
-        "future": opts.future,
     }
-    attrs = {
-        "split": opts.split,
-        "shard": 0,
-        "source": "real",
-        "dt": opts.tick,
-        "robot_radius": 0.2,
-        "seed": 0,
-        "clock": rec.clock(),
-    }
-    return write_dataset(out, name, rec.episodes, rec.layout, cfg, attrs)
+    return write_recording(out, rec, opts, described)
 
 
 def _pose_source(opts: ImportOptions, team: TeamOptions) -> str:

@@ -124,16 +124,25 @@ class LivePolicy:
         for i, agent in enumerate(env.possible_agents):
             if agent in actions:
                 commands[i] = np.asarray(actions[agent], np.float64)[:2]
-        speed = np.linalg.norm(commands, axis=1, keepdims=True)
-        limit = env.config.robot.max_speed  # the env clips faster commands to this speed
-        commands *= np.minimum(1.0, limit / np.maximum(speed, 1e-12))
-        ns = time.time_ns()
-        extra = self.forecaster.messages(env, ns) if self.forecaster is not None else []
-        self.view.publish(env, commands, extra, ns)
-        if self.cfg.pace == "realtime":
-            self._next += self.dt
-            time.sleep(max(0.0, self._next - time.monotonic()))
+        self._next = _show(self, env, commands, self._next)
         return actions
+
+
+def _show(live, env, commands: np.ndarray, due: float) -> float:
+    """Publish env's step with `commands` (N, 2), clipped to the speed the env allows, and
+    the forecasts of `live.forecaster`; at realtime pace wait until `due` + dt. The next due."""
+    commands = np.array(commands, np.float64)
+    speed = np.linalg.norm(commands, axis=1, keepdims=True)
+    limit = env.config.robot.max_speed  # the env clips faster commands to this speed
+    commands *= np.minimum(1.0, limit / np.maximum(speed, 1e-12))
+    ns = time.time_ns()
+    extra = live.forecaster.messages(env, ns) if live.forecaster is not None else []
+    live.view.publish(env, commands, extra, ns)
+    if live.cfg.pace != "realtime":
+        return due
+    due += live.dt
+    time.sleep(max(0.0, due - time.monotonic()))
+    return due
 
 
 def start(cfg: RunConfig, env, policy) -> tuple[LivePolicy, LiveView]:
@@ -173,15 +182,7 @@ class LiveHook:
             if self.forecaster is not None:
                 self.forecaster.reset()
             self._next = time.monotonic()
-        commands = np.array(commands, np.float64)
-        speed = np.linalg.norm(commands, axis=1, keepdims=True)
-        commands *= np.minimum(1.0, env.config.robot.max_speed / np.maximum(speed, 1e-12))
-        ns = time.time_ns()
-        extra = self.forecaster.messages(env, ns) if self.forecaster is not None else []
-        self.view.publish(env, commands, extra, ns)
-        if self.cfg.pace == "realtime":
-            self._next += self.dt
-            time.sleep(max(0.0, self._next - time.monotonic()))
+        self._next = _show(self, env, commands, self._next)
 
 
 def start_hook(cfg: RunConfig, env_cfg) -> tuple[LiveHook, LiveView]:
