@@ -114,6 +114,12 @@ def test_bad_new_options_are_refused_in_one_line(override, message):
     assert "\n" not in str(err.value)
 
 
+def test_a_rollout_that_chunks_do_not_divide_is_refused_before_any_work():
+    cfg = compose(["job=policy", "out_dir=/tmp/x", "rl.rollout=50", "algo.chunk=20"])
+    with pytest.raises(ValueError, match=r"^rl.rollout=50 must be a multiple of algo.chunk=20"):
+        setup_for(cfg)
+
+
 def test_the_predictor_budget_is_the_budget_of_methods_with_the_predictor_in_the_loop_only():
     base = ["job=policy", "out_dir=/tmp/x", "rl.total_env_steps=900", "rl.predictor_env_steps=300"]
     perception = setup_for(compose([*base, "policy=perception", "fusion=none"]))

@@ -50,6 +50,11 @@ def setup_for(cfg: RunConfig) -> PolicySetup:
     policy, fusion = cfg.policy, cfg.fusion.mode
     if fusion == "middle":
         raise ValueError("job=policy takes fusion=none, early or late (middle: Table I only)")
+    if cfg.rl.rollout % cfg.algo.chunk:  # refused now, not after the first rollout
+        raise ValueError(
+            f"rl.rollout={cfg.rl.rollout} must be a multiple of algo.chunk={cfg.algo.chunk} "
+            "(an update cuts each rollout into recurrent chunks)"
+        )
     aggregate = policy.aggregate(fusion)
     env_overrides = {} if cfg.rl.max_steps is None else {"max_steps": cfg.rl.max_steps}
     env = load_scenario(cfg.rl.scenario, **env_overrides)
