@@ -84,6 +84,7 @@ def measure(args, more: list[str]) -> float:
         "rl.teacher.name=none",  # the warm start is a phase of its own, not a step of RL
         "rl.plot=false",
         f"rl.total_env_steps={args.envs * args.rollout * (args.iterations + 1)}",
+        "rl.predictor_env_steps=null",  # else a predictor method runs the preset's own budget
         f"rl.checkpoint_every={args.iterations + 1}",
     ]
     if args.decoder:
