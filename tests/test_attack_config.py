@@ -9,14 +9,12 @@ written (cache, run directory).
 from __future__ import annotations
 
 import dataclasses
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from coopuq import checks, limits
-from coopuq import run as coopuq_run
 from coopuq.data.build import DatasetConfig, DatasetConfigError
 from coopuq.jobs.config import compose
 from coopuq.jobs.episodes import EpisodesConfig, RenderConfig
@@ -28,22 +26,9 @@ from coopuq.rl.config import PolicyConfig, RLConfig
 from coopuq.sim.reward import RewardConfig
 from coopuq.sim.robots import RobotConfig
 from coopuq.sim.scenarios import EnvConfig, ScenarioError, load_scenario, sample_scene
+from tests.test_jobs_errors import main as _main  # noqa: E402  (python -m coopuq.run in-process)
 
 HUGE = 10**20
-
-
-def _main(monkeypatch, capsys, tmp_path: Path, *overrides: str) -> tuple[int, str]:
-    argv = [
-        "coopuq.run",
-        "scale=smoke",
-        f"cache_dir={tmp_path / 'cache'}",
-        f"hydra.run.dir={tmp_path / 'run'}",
-        *overrides,
-    ]
-    monkeypatch.setattr(sys, "argv", argv)
-    with pytest.raises(SystemExit) as exit_info:
-        coopuq_run.main()
-    return exit_info.value.code, capsys.readouterr().err
 
 
 @pytest.fixture
