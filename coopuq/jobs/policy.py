@@ -85,21 +85,36 @@ def policy_recipe(setup: PolicySetup, policy: PolicyConfig, predictor_key: str |
     return Recipe(kind=f"policy-{policy.method}", config=config, build=build, resumable=True)
 
 
-def frozen_predictor(cfg: RunConfig, setup: PolicySetup) -> tuple[CooperativePredictor, str]:
-    """The cached predictor of the predict pipeline for this fusion mode, frozen."""
-    from coopuq.jobs.predict import TRAINED_AS, prepare
-
-    trained_as = TRAINED_AS[setup.fusion]
-    fusion = dataclasses.replace(cfg.fusion, mode=setup.fusion)
+def loop_predictor_config(cfg: RunConfig, fusion: str) -> RunConfig:
+    """`cfg` as the predict pipeline that trains the predictor in the policy's loop: fusion
+    mode `fusion`, the decoder `policy.decoder` when set."""
     predictor = cfg.predictor
     if cfg.policy.decoder is not None:
         predictor = dataclasses.replace(predictor, decoder=cfg.policy.decoder)
-    _, ckpt, _ = prepare(dataclasses.replace(cfg, fusion=fusion, predictor=predictor))
-    trained = load_predictor(ckpt, predictor, trained_as)
+    return dataclasses.replace(
+        cfg, fusion=dataclasses.replace(cfg.fusion, mode=fusion), predictor=predictor
+    )
+
+
+def freeze_predictor(ckpt: Path, cfg: RunConfig, setup: PolicySetup) -> CooperativePredictor:
+    """The predictor checkpoint `ckpt` (checked against the loop's config) as the frozen model
+    the policy observes, on `rl.accelerator`'s device."""
+    from coopuq.jobs.predict import TRAINED_AS
+
+    predictor = loop_predictor_config(cfg, setup.fusion).predictor
+    trained = load_predictor(ckpt, predictor, TRAINED_AS[setup.fusion])
     model = CooperativePredictor(predictor, setup.fusion, setup.aggregate)
     model.load_state_dict(trained.state_dict())
     model.eval().requires_grad_(False)
-    return model.to(predictor_device(cfg.rl.accelerator)), ckpt.parent.name
+    return model.to(predictor_device(cfg.rl.accelerator))
+
+
+def frozen_predictor(cfg: RunConfig, setup: PolicySetup) -> tuple[CooperativePredictor, str]:
+    """The cached predictor of the predict pipeline for this fusion mode, frozen."""
+    from coopuq.jobs.predict import prepare
+
+    _, ckpt, _ = prepare(loop_predictor_config(cfg, setup.fusion))
+    return freeze_predictor(ckpt, cfg, setup), ckpt.parent.name
 
 
 @dataclasses.dataclass

@@ -35,9 +35,7 @@ from typing import TYPE_CHECKING
 
 from coopuq import checks
 from coopuq.io import file_sha256, read_json, write_json_atomic
-from coopuq.models.checkpoint import CheckpointError, load_predictor
-from coopuq.models.cooperative import CooperativePredictor
-from coopuq.rl.config import predictor_device
+from coopuq.models.checkpoint import CheckpointError
 
 if TYPE_CHECKING:
     from coopuq.jobs.config import RunConfig
@@ -68,36 +66,24 @@ def command_for(cfg: RunConfig) -> list[str]:
 def policy_key_config(cfg: RunConfig) -> tuple[dict, str, str | None]:
     """(the policy's cache key config as JSON data, its key, its predictor's key) of `cfg`,
     computed without building anything."""
-    from coopuq.jobs.policy import policy_recipe, setup_for
+    from coopuq.jobs.policy import loop_predictor_config, policy_recipe, setup_for
     from coopuq.jobs.predict import predictor_key
 
     setup = setup_for(cfg)
-    key = predictor_key(_predictor_cfg(cfg, setup.fusion)) if cfg.policy.uses_predictor else None
+    key = None
+    if cfg.policy.uses_predictor:
+        key = predictor_key(loop_predictor_config(cfg, setup.fusion))
     recipe = policy_recipe(setup, cfg.policy, key, build=None)
     return json.loads(json.dumps(checks.json_ready(recipe.config))), recipe.key, key
 
 
-def _predictor_cfg(cfg: RunConfig, fusion: str) -> RunConfig:
-    """The config whose predictor the loop freezes (as coopuq.jobs.policy.frozen_predictor)."""
-    predictor = cfg.predictor
-    if cfg.policy.decoder is not None:
-        predictor = dataclasses.replace(predictor, decoder=cfg.policy.decoder)
-    return dataclasses.replace(
-        cfg, fusion=dataclasses.replace(cfg.fusion, mode=fusion), predictor=predictor
-    )
-
-
-def differences(saved, wanted, prefix: str = "") -> list[str]:
+def differences(saved, wanted) -> list[str]:
     """`key: shipped X, config Y` for every leaf where two JSON configs differ."""
-    if isinstance(saved, dict) and isinstance(wanted, dict):
-        out = []
-        for k in sorted(set(saved) | set(wanted)):
-            a, b = saved.get(k, "<missing>"), wanted.get(k, "<missing>")
-            out += differences(a, b, f"{prefix}{k}.")
-        return out
-    return (
-        [] if saved == wanted else [f"{prefix.rstrip('.')}: shipped {saved!r}, config {wanted!r}"]
-    )
+    from coopuq.models.checkpoint import _differences
+
+    if not isinstance(saved, dict):
+        return [f"the manifest's recipe: shipped {saved!r}"]
+    return _differences(saved, wanted, saved_as="shipped")
 
 
 def read_manifest(directory: Path) -> dict:
@@ -145,7 +131,7 @@ def mismatch(cfg: RunConfig, root: Path = SHIPPED) -> str | None:
 
 def load(cfg: RunConfig, root: Path = SHIPPED) -> TrainedPolicy:
     """The shipped policy of `cfg` ready to act (see the module docstring)."""
-    from coopuq.jobs.policy import TrainedPolicy, setup_for, trained_as_for
+    from coopuq.jobs.policy import TrainedPolicy, freeze_predictor, setup_for, trained_as_for
 
     directory = root / shipped_name(cfg)
     manifest = read_manifest(directory)
@@ -160,19 +146,10 @@ def load(cfg: RunConfig, root: Path = SHIPPED) -> TrainedPolicy:
     setup = setup_for(cfg)
     predictor = None
     if cfg.policy.uses_predictor:
-        pcfg = _predictor_cfg(cfg, setup.fusion)
-        from coopuq.jobs.predict import TRAINED_AS
-
         try:
-            trained = load_predictor(
-                directory / "predictor" / "model.pt", pcfg.predictor, TRAINED_AS[setup.fusion]
-            )
+            predictor = freeze_predictor(directory / "predictor" / "model.pt", cfg, setup)
         except CheckpointError as err:
             raise ValueError(str(err)) from None
-        predictor = CooperativePredictor(pcfg.predictor, setup.fusion, setup.aggregate)
-        predictor.load_state_dict(trained.state_dict())
-        predictor.eval().requires_grad_(False)
-        predictor = predictor.to(predictor_device(cfg.rl.accelerator))
     trained_as = trained_as_for(setup, predictor_key)
     return TrainedPolicy(setup, predictor, predictor_key, directory, trained_as, {})
 
@@ -205,10 +182,7 @@ def _wall_s(policy_dir: Path) -> float | None:
     from coopuq.rl.progress import read_rows
 
     rows = read_rows(policy_dir / "progress.csv") if (policy_dir / "progress.csv").is_file() else []
-    for name in ("wall_s", "time_s", "elapsed_s"):
-        if rows and rows[-1].get(name) not in (None, ""):
-            return float(rows[-1][name])
-    return None
+    return float(rows[-1]["wall_s"]) if rows and rows[-1].get("wall_s") else None
 
 
 def ship(cfg: RunConfig, root: Path = SHIPPED) -> Path:

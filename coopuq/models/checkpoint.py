@@ -75,14 +75,17 @@ def save_predictor(model: CooperativePredictor, path: Path, trained_as: str) -> 
     return path
 
 
-def _differences(saved: dict, wanted: dict, prefix: str = "") -> list[str]:
+def _differences(
+    saved: dict, wanted: dict, prefix: str = "", saved_as: str = "checkpoint"
+) -> list[str]:
+    """`key: <saved_as> A, config B` for every leaf where two nested config dicts differ."""
     out = []
     for key in sorted(set(saved) | set(wanted)):
         a, b = saved.get(key, "<missing>"), wanted.get(key, "<missing>")
         if isinstance(a, dict) and isinstance(b, dict):
-            out += _differences(a, b, f"{prefix}{key}.")
+            out += _differences(a, b, f"{prefix}{key}.", saved_as)
         elif a != b and not (isinstance(a, float) and isinstance(b, float) and math.isclose(a, b)):
-            out.append(f"{prefix}{key}: checkpoint {a!r}, config {b!r}")
+            out.append(f"{prefix}{key}: {saved_as} {a!r}, config {b!r}")
     return out
 
 

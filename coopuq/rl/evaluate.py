@@ -153,7 +153,7 @@ def policy_episodes(
         world_step(batch, stepped, running)
         shown["steps"] += 1
         if shown["steps"] < k and stepped[0] and not batch.env_done[0]:
-            on_world_step(venv._local.envs[0], shown["commands"], False)
+            on_world_step(venv.local_env(0), shown["commands"], False)
 
     stepper = DecisionStepper(venv, k, observer.push, world_step if on_world_step is None else show)
     try:
@@ -172,7 +172,7 @@ def policy_episodes(
             action = action.reshape(num_envs, r_n, -1).numpy()
             if on_world_step is not None:
                 shown["commands"], shown["steps"] = action[0, :, :2], 0
-                on_world_step(venv._local.envs[0], shown["commands"], bool(starts[0]))
+                on_world_step(venv.local_env(0), shown["commands"], bool(starts[0]))
             batch = stepper.step(action, batch)
     finally:
         venv.close()
